@@ -1,0 +1,23 @@
+# The two commands of the README:  make lab  (open the workbook)   make test  (run every test)
+VENV ?= .venv
+PY := $(VENV)/bin/python
+# Tests: unit tests + every notebook under nbval (strict: every output compared, except cells marked
+# NBVAL_IGNORE_OUTPUT and stderr, see tests/conftest.py), two workers.
+PYTEST_ARGS ?= -n 2 --dist loadfile
+
+.PHONY: setup lab test notebooks doctor clean-cache
+setup:
+	@bash scripts/bootstrap.sh
+
+lab: setup
+	$(VENV)/bin/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.root_dir=notebooks
+
+test: setup
+	$(PY) -m pytest tests notebooks --nbval --nbval-current-env --nbval-cell-timeout=600 $(PYTEST_ARGS)
+
+# Re-execute every notebook in place (what you commit; CI repeats this run under nbval).
+notebooks: setup
+	cd notebooks && for nb in [0-9]*.ipynb; do echo "== $$nb"; ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace --ExecutePreprocessor.timeout=600 "$$nb" || exit 1; done
+
+doctor: setup
+	$(PY) -m cgm_lite doctor
