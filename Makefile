@@ -13,7 +13,7 @@ lab: setup
 	$(VENV)/bin/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.root_dir=notebooks
 
 test: setup
-	$(PY) -m pytest tests notebooks --nbval --nbval-current-env --nbval-cell-timeout=600 $(PYTEST_ARGS)
+	$(PY) -m pytest tests notebooks --nbval --nbval-current-env --nbval-sanitize-with nbval_sanitize.cfg --nbval-cell-timeout=600 $(PYTEST_ARGS)
 
 # Re-execute every notebook in place (what you commit; CI repeats this run under nbval).
 notebooks: setup

@@ -94,6 +94,17 @@ def configure() -> GLStatus:
     return STATUS
 
 
+class InvalidGLSetting(RuntimeError):
+    """MUJOCO_GL holds a value MuJoCo rejects: ``import mujoco`` itself would fail."""
+
+
+def check_mujoco_importable() -> None:
+    """Raise :class:`InvalidGLSetting` (a clear message) where ``import mujoco`` would fail on MUJOCO_GL."""
+    status = configure()
+    if status.backend is not None and status.backend.strip().lower() not in VALID:
+        raise InvalidGLSetting(status.problem)
+
+
 def require() -> str:
     """Return the backend in use, or raise :class:`RenderingUnavailable` with a clear reason."""
     status = configure()

@@ -1,0 +1,5 @@
+import sys
+
+from cgm_lite.cli import main
+
+sys.exit(main())

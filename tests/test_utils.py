@@ -1,0 +1,30 @@
+import json
+
+import numpy as np
+import pytest
+
+from cgm_lite import utils
+
+
+def test_atomic_write_replaces_and_leaves_no_temp(tmp_path):
+    p = tmp_path / "sub" / "f.json"
+    utils.atomic_write_json(p, {"a": 1})
+    utils.atomic_write_json(p, {"a": 2})
+    assert json.loads(p.read_text()) == {"a": 2}
+    assert [x.name for x in p.parent.iterdir()] == ["f.json"]
+
+
+def test_atomic_write_failure_keeps_old_file(tmp_path):
+    p = tmp_path / "f.json"
+    utils.atomic_write_json(p, {"a": 1})
+    with pytest.raises(TypeError):
+        utils.atomic_write_json(p, {"a": object()})  # not serialisable: fails before any write
+    assert json.loads(p.read_text()) == {"a": 1}
+
+
+def test_set_seed_repeats_numbers():
+    import torch
+    utils.set_seed(3)
+    a = (np.random.rand(), torch.rand(1).item())
+    utils.set_seed(3)
+    assert a == (np.random.rand(), torch.rand(1).item())
