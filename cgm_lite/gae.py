@@ -1,0 +1,279 @@
+"""Generalised advantage estimation and the D^AE relabelling (paper Eq. 2-3 and 6).
+
+Every quantity here is a *reverse discounted sum with resets*: y_t = x_t + f_t * y_{t+1}, where f_t is
+zero at the last transition of an episode (so nothing leaks from one episode into the one before it).
+
+    return-to-go   x_t = r_t                                   f_t = gamma * (1 - end_t)
+    GAE (Eq. 3)    x_t = delta_t = r_t + gamma (1 - term_t) V(s'_t) - V(s_t)   f_t = gamma lam (1 - end_t)
+
+``end_t`` is True at a terminal, at a timeout and at the dataset's last transition. D4RL semantics: the
+TD error bootstraps from V(s') at a timeout (s' is a real state the time limit cut off) but not at a
+terminal (the agent fell; nothing follows). :func:`discounted_cumsum` evaluates the recursion without a
+Python loop over transitions (a blocked scan, see its docstring); :func:`reference_discounted_cumsum` is
+the plain loop the tests and the benchmark compare it with.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cgm_lite.dataset import OfflineDataset
+
+# ----------------------------------------------------------------------------- input checks
+
+
+def _check_gamma(gamma) -> float:
+    if not np.isfinite(gamma) or not 0.0 < gamma <= 1.0:
+        raise ValueError(f"gamma must lie in (0, 1], got {gamma!r}")
+    return float(gamma)
+
+
+def _check_lam(lam) -> float:
+    if not np.isfinite(lam) or not 0.0 <= lam <= 1.0:
+        raise ValueError(f"lam must lie in [0, 1], got {lam!r}")
+    return float(lam)
+
+
+def _as_float(name: str, x, n: int | None = None) -> np.ndarray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 1:
+        raise ValueError(f"{name} must be 1-D, got shape {a.shape}")
+    if n is not None and len(a) != n:
+        raise ValueError(f"{name} has length {len(a)} but rewards has length {n}; all arrays must match")
+    bad = ~np.isfinite(a)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ValueError(f"{name} holds a non-finite value ({a[i]}) at index {i}")
+    return a
+
+
+def _as_bool(name: str, x, n: int) -> np.ndarray:
+    a = np.asarray(x)
+    if a.ndim != 1 or len(a) != n:
+        raise ValueError(f"{name} must be 1-D with length {n} (like rewards), got shape {a.shape}")
+    if a.dtype != bool:
+        if not np.isin(a, (0, 1)).all():
+            raise ValueError(f"{name} must hold booleans (or 0/1), got values {np.unique(a)[:5]}")
+        a = a.astype(bool)
+    return a
+
+
+def episode_ends(terminals, timeouts) -> np.ndarray:
+    """True where an episode ends: a terminal, a timeout, or the last transition of the array."""
+    terminals, timeouts = np.asarray(terminals, bool), np.asarray(timeouts, bool)
+    both = terminals & timeouts
+    if both.any():
+        raise ValueError(f"transition {int(np.argmax(both))} is marked both terminal and timeout; "
+                         "a transition ends its episode one way or the other")
+    ends = terminals | timeouts
+    if len(ends):
+        ends[-1] = True
+    return ends
+
+
+# ----------------------------------------------------------------------------- the scan
+
+
+def reference_discounted_cumsum(x, f) -> np.ndarray:
+    """y_t = x_t + f_t * y_{t+1} (y_N = 0), one transition at a time: the plain loop, for checking."""
+    y = np.empty(len(x))
+    acc = 0.0
+    for t in range(len(x) - 1, -1, -1):
+        acc = float(x[t]) + float(f[t]) * acc
+        y[t] = acc
+    return y
+
+
+def discounted_cumsum(x, f, block: int = 128, f_min: float | None = None) -> np.ndarray:
+    """y_t = x_t + f_t * y_{t+1} (y_N = 0) for float arrays x, f of length N, with no loop over N.
+
+    Blocked scan: cut the sequence into M blocks of ``block`` steps and lay them side by side, so that
+    one numpy operation advances *all* blocks by one step (a loop of ``block`` steps, not N). Each block
+    then holds y restricted to itself, ``local``, and P_t = f_t f_{t+1} ... f_{end of block}, the weight
+    with which the value just after the block reaches t. The values at the block starts obey the same
+    recursion one level up (x = local at the block start, f = P there), solved recursively; one multiply-
+    add spreads them back. No powers of f are divided, so nothing overflows; products that fall below
+    1e-250 are flushed to zero (they multiply finite carries, so they are below float64 resolution and
+    would otherwise slow the arithmetic down as subnormal numbers). ``f_min``, the smallest nonzero f
+    (computed when not given), sets how often that flush runs.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    f = np.asarray(f, dtype=np.float64)
+    n = len(x)
+    if n <= 2 * block:
+        return reference_discounted_cumsum(x, f)
+    m = -(-n // block)
+    pad = m * block - n
+    if pad:  # padding at the end with x = 0, f = 0: it adds nothing to the real steps before it
+        x = np.concatenate([x, np.zeros(pad)])
+        f = np.concatenate([f, np.zeros(pad)])
+    X = np.ascontiguousarray(x.reshape(m, block).T)  # row j = step j of every block
+    F = np.ascontiguousarray(f.reshape(m, block).T)
+    Y = np.empty_like(X)
+    P = np.empty_like(F)
+    Y[-1], P[-1] = X[-1], F[-1]
+    fmin = f_min if f_min is not None else (float(f[f > 0].min()) if (f > 0).any() else 1.0)
+    fmin = min(max(fmin, 1e-250), 1.0) if fmin > 0 else 1.0
+    # how many steps of multiplying by >= fmin it takes to lose 40 decades (then flush below 1e-250)
+    flush = max(1, int(40 / -np.log10(fmin))) if fmin < 1.0 else block
+    for j in range(block - 2, -1, -1):
+        np.multiply(F[j], Y[j + 1], out=Y[j])
+        Y[j] += X[j]
+        np.multiply(F[j], P[j + 1], out=P[j])
+        if (block - 1 - j) % flush == 0:
+            P[j] *= P[j] > 1e-250
+    starts = discounted_cumsum(Y[0], P[0], block, fmin ** block)  # the true y at every block start
+    carry = np.zeros(m)
+    carry[:-1] = starts[1:]  # what flows into block k from block k + 1
+    Y += P * carry
+    return Y.T.reshape(-1)[:n]
+
+
+# ----------------------------------------------------------------------------- the labels
+
+
+def returns_to_go(rewards, terminals, timeouts, gamma: float = 1.0, bootstrap=None) -> np.ndarray:
+    """Return-to-go R_t = sum_{t'>=t} gamma^(t'-t) r_t' to the end of each episode (DT's label, Eq. 1).
+
+    gamma = 1 (the default) is Decision Transformer's undiscounted RTG. With ``bootstrap`` (the values
+    V(s'_t), shape (N,)) the sum continues past a timeout or the dataset's end with gamma * V(s') at the
+    episode's last step, giving the discounted Monte-Carlo return that GAE with lam = 1 is measured from.
+    """
+    r = _as_float("rewards", rewards)
+    n = len(r)
+    term, tout = _as_bool("terminals", terminals, n), _as_bool("timeouts", timeouts, n)
+    gamma = _check_gamma(gamma)
+    ends = episode_ends(term, tout)
+    x = r
+    if bootstrap is not None:
+        b = _as_float("bootstrap", bootstrap, n)
+        x = r + gamma * np.where(ends & ~term, b, 0.0)
+    return discounted_cumsum(x, np.where(ends, 0.0, gamma), f_min=gamma)
+
+
+def td_errors(rewards, values, next_values, terminals, gamma: float) -> np.ndarray:
+    """Eq. 2: delta_t = r_t + gamma (1 - terminal_t) V(s'_t) - V(s_t)."""
+    return rewards + np.where(terminals, 0.0, gamma * next_values) - values
+
+
+def gae(rewards, values, next_values, terminals, timeouts, gamma: float = 0.99, lam: float = 0.0):
+    """Generalised advantage estimate, Eq. 3 (equal to Eq. 6's lam-weighted mix of n-step advantages).
+
+    AE_t = sum_l (gamma lam)^l delta_{t+l}, summed to the end of t's episode, with delta from Eq. 2.
+    lam = 0 is the one-step TD error; lam = 1 is the discounted Monte-Carlo return (bootstrapped with
+    V(s') at a timeout) minus V(s_t). All arrays have shape (N,); the result is float64, shape (N,).
+    """
+    r = _as_float("rewards", rewards)
+    n = len(r)
+    v, nv = _as_float("values", values, n), _as_float("next_values", next_values, n)
+    term, tout = _as_bool("terminals", terminals, n), _as_bool("timeouts", timeouts, n)
+    gamma, lam = _check_gamma(gamma), _check_lam(lam)
+    ends = episode_ends(term, tout)
+    delta = td_errors(r, v, nv, term, gamma)
+    if lam == 0.0:
+        return delta
+    return discounted_cumsum(delta, np.where(ends, 0.0, gamma * lam), f_min=gamma * lam)
+
+
+def reference_gae(rewards, values, next_values, terminals, timeouts, gamma: float, lam: float):
+    """The same estimate as :func:`gae` by the textbook backward loop (for tests and the benchmark)."""
+    n = len(rewards)
+    ends = episode_ends(terminals, timeouts)
+    adv = np.empty(n)
+    acc = 0.0
+    for t in range(n - 1, -1, -1):
+        if ends[t]:
+            acc = 0.0
+        boot = 0.0 if terminals[t] else gamma * float(next_values[t])
+        acc = float(rewards[t]) + boot - float(values[t]) + gamma * lam * acc
+        adv[t] = acc
+    return adv
+
+
+# ----------------------------------------------------------------------------- D^AE
+
+
+NORMALIZATIONS = ("act", "none")
+
+
+def normalize_advantages(adv, how: str = "act", scale: float = 2.0) -> tuple[np.ndarray, float]:
+    """Rescale advantages the way ACT does before they condition the policy.
+
+    ``"act"``: divide by the standard deviation of the nonzero advantages and multiply by ``scale``
+    (ACT's ``adv_scale = 2.0``); no mean is subtracted, so the sign of every label is kept (a positive
+    label still means "better than V"). ``"none"``: unchanged. Returns (labels, the factor applied).
+    """
+    adv = np.asarray(adv, dtype=np.float64)
+    if how == "none":
+        return adv.copy(), 1.0
+    if how != "act":
+        raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {how!r}")
+    nz = adv[adv != 0]
+    std = float(nz.std()) if nz.size > 1 else 0.0
+    if std == 0.0:
+        raise ValueError("normalize='act' needs advantages that vary; all nonzero advantages are equal "
+                         "(or there are fewer than two); pass normalize='none'")
+    factor = scale / std
+    return adv * factor, factor
+
+
+@dataclass
+class AEDataset:
+    """D^AE = {(AE_t, s_t, a_t)}: the dataset with its return-to-go column replaced by advantages."""
+    dataset: OfflineDataset
+    advantages: np.ndarray  # (N,) float32, the label the policy is conditioned on
+    raw_advantages: np.ndarray  # (N,) float64, in (scaled) reward units, before normalisation
+    values: np.ndarray  # (N,) float64, V(s_t) used for the labels
+    gamma: float
+    lam: float
+    reward_scale: float
+    normalize: str
+    adv_factor: float  # advantages = raw_advantages * adv_factor
+
+    @property
+    def observations(self) -> np.ndarray:
+        return self.dataset.observations
+
+    @property
+    def actions(self) -> np.ndarray:
+        return self.dataset.actions
+
+    def __len__(self) -> int:
+        return len(self.dataset)
+
+
+def predict_values(value_fn, observations) -> np.ndarray:
+    """V at each row of ``observations`` as float64 (N,): ``value_fn`` is a callable on numpy arrays,
+    or a model with a ``predict`` method (such as :class:`cgm_lite.value.ValueNet`)."""
+    fn = value_fn.predict if hasattr(value_fn, "predict") else value_fn
+    out = np.asarray(fn(observations), dtype=np.float64).reshape(-1)
+    if len(out) != len(observations):
+        raise ValueError(f"value_fn returned {len(out)} values for {len(observations)} observations")
+    return out
+
+
+def relabel(dataset: OfflineDataset, value_fn, gamma: float = 0.99, lam: float = 0.0,
+            normalize: str = "act", adv_scale: float = 2.0, reward_scale: float | None = None) -> AEDataset:
+    """Build D^AE (the step after Eq. 6): AE_t from :func:`gae` replaces the return-to-go column.
+
+    ``value_fn`` gives V(s) for raw observations. Rewards are multiplied by ``reward_scale`` first, by
+    default the scale the value function was fitted with (``value_fn.reward_scale``, else 1). ACT's
+    MuJoCo defaults: gamma = 0.99, lam = 0, normalize = "act" with adv_scale = 2 (see
+    :func:`normalize_advantages`). One difference from ACT's code: ACT's relabelling bootstraps the last
+    step of every trajectory from V(s'), terminal or not; here a terminal does not bootstrap (the same
+    rule as the value target of Eq. 4).
+    """
+    if not isinstance(dataset, OfflineDataset):
+        raise ValueError(f"dataset must be an OfflineDataset, got {type(dataset).__name__}")
+    if reward_scale is None:
+        reward_scale = float(getattr(value_fn, "reward_scale", 1.0))
+    if not np.isfinite(reward_scale) or reward_scale <= 0:
+        raise ValueError(f"reward_scale must be a positive number, got {reward_scale!r}")
+    v = predict_values(value_fn, dataset.observations)
+    nv = predict_values(value_fn, dataset.next_observations)
+    raw = gae(dataset.rewards * reward_scale, v, nv, dataset.terminals, dataset.timeouts, gamma, lam)
+    labels, factor = normalize_advantages(raw, normalize, adv_scale)
+    return AEDataset(dataset=dataset, advantages=labels.astype(np.float32), raw_advantages=raw, values=v,
+                     gamma=float(gamma), lam=float(lam), reward_scale=float(reward_scale),
+                     normalize=normalize, adv_factor=factor)
