@@ -36,15 +36,19 @@ def _check_lam(lam) -> float:
 
 
 def _as_float(name: str, x, n: int | None = None) -> np.ndarray:
-    a = np.asarray(x, dtype=np.float64)
+    """A 1-D float array (float32 stays float32: no copy), finite, of length n when n is given."""
+    a = np.asarray(x)
+    if a.dtype not in (np.float32, np.float64):
+        a = a.astype(np.float64)
     if a.ndim != 1:
         raise ValueError(f"{name} must be 1-D, got shape {a.shape}")
     if n is not None and len(a) != n:
         raise ValueError(f"{name} has length {len(a)} but rewards has length {n}; all arrays must match")
-    bad = ~np.isfinite(a)
-    if bad.any():
-        i = int(np.argmax(bad))
-        raise ValueError(f"{name} holds a non-finite value ({a[i]}) at index {i}")
+    if not np.isfinite(np.add.reduce(a, dtype=np.float64)):  # one pass; NaN and inf survive a sum
+        bad = ~np.isfinite(a)
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ValueError(f"{name} holds a non-finite value ({a[i]}) at index {i}")
     return a
 
 
@@ -75,59 +79,94 @@ def episode_ends(terminals, timeouts) -> np.ndarray:
 # ----------------------------------------------------------------------------- the scan
 
 
-def reference_discounted_cumsum(x, f) -> np.ndarray:
-    """y_t = x_t + f_t * y_{t+1} (y_N = 0), one transition at a time: the plain loop, for checking."""
+def reference_discounted_cumsum(x, discount: float, ends) -> np.ndarray:
+    """y_t = x_t + discount * (1 - end_t) * y_{t+1}, one step at a time: the plain loop, for checking."""
     y = np.empty(len(x))
     acc = 0.0
     for t in range(len(x) - 1, -1, -1):
-        acc = float(x[t]) + float(f[t]) * acc
+        acc = float(x[t]) + (0.0 if ends[t] else discount * acc)
         y[t] = acc
     return y
 
 
-def discounted_cumsum(x, f, block: int = 128, f_min: float | None = None) -> np.ndarray:
-    """y_t = x_t + f_t * y_{t+1} (y_N = 0) for float arrays x, f of length N, with no loop over N.
+def discounted_cumsum(x, discount: float, ends, out: np.ndarray | None = None) -> np.ndarray:
+    """y_t = x_t + discount * (1 - end_t) * y_{t+1}: a reverse discounted sum that restarts at every
+    episode end, computed without a Python loop over the N transitions (see :func:`_blocked_scan`).
 
-    Blocked scan: cut the sequence into M blocks of ``block`` steps and lay them side by side, so that
-    one numpy operation advances *all* blocks by one step (a loop of ``block`` steps, not N). Each block
-    then holds y restricted to itself, ``local``, and P_t = f_t f_{t+1} ... f_{end of block}, the weight
-    with which the value just after the block reaches t. The values at the block starts obey the same
-    recursion one level up (x = local at the block start, f = P there), solved recursively; one multiply-
-    add spreads them back. No powers of f are divided, so nothing overflows; products that fall below
-    1e-250 are flushed to zero (they multiply finite carries, so they are below float64 resolution and
-    would otherwise slow the arithmetic down as subnormal numbers). ``f_min``, the smallest nonzero f
-    (computed when not given), sets how often that flush runs.
+    ``out`` (float64, shape (N,), may be ``x`` itself) receives the result, which saves a fresh array.
     """
     x = np.asarray(x, dtype=np.float64)
-    f = np.asarray(f, dtype=np.float64)
+    ends = np.asarray(ends, dtype=bool)
     n = len(x)
-    if n <= 2 * block:
-        return reference_discounted_cumsum(x, f)
-    m = -(-n // block)
-    pad = m * block - n
-    if pad:  # padding at the end with x = 0, f = 0: it adds nothing to the real steps before it
-        x = np.concatenate([x, np.zeros(pad)])
-        f = np.concatenate([f, np.zeros(pad)])
-    X = np.ascontiguousarray(x.reshape(m, block).T)  # row j = step j of every block
-    F = np.ascontiguousarray(f.reshape(m, block).T)
-    Y = np.empty_like(X)
-    P = np.empty_like(F)
-    Y[-1], P[-1] = X[-1], F[-1]
-    fmin = f_min if f_min is not None else (float(f[f > 0].min()) if (f > 0).any() else 1.0)
-    fmin = min(max(fmin, 1e-250), 1.0) if fmin > 0 else 1.0
-    # how many steps of multiplying by >= fmin it takes to lose 40 decades (then flush below 1e-250)
-    flush = max(1, int(40 / -np.log10(fmin))) if fmin < 1.0 else block
-    for j in range(block - 2, -1, -1):
-        np.multiply(F[j], Y[j + 1], out=Y[j])
-        Y[j] += X[j]
-        np.multiply(F[j], P[j + 1], out=P[j])
-        if (block - 1 - j) % flush == 0:
-            P[j] *= P[j] > 1e-250
-    starts = discounted_cumsum(Y[0], P[0], block, fmin ** block)  # the true y at every block start
+    if out is None:
+        out = np.empty(n)
+    if discount == 0.0 or n <= _SMALL:
+        out[:] = x if discount == 0.0 else reference_discounted_cumsum(x, discount, ends)
+        return out
+    L = int(np.sqrt(n))  # block length: sqrt(n) balances the loop inside blocks against the one above
+    m = -(-n // L)
+    if m * L > n:  # pad the end with x = 0 behind an episode end: nothing flows into the real steps
+        x = np.concatenate([x, np.zeros(m * L - n)])
+        ends = np.concatenate([ends, np.ones(m * L - n, dtype=bool)])
+    X = np.ascontiguousarray(x.reshape(m, L).T)  # X[j, k] = step j of block k
+    F = np.where(np.ascontiguousarray(ends.reshape(m, L).T), 0.0, discount)
+    _blocked_scan(X, F, discount)
+    if m * L == n:
+        np.copyto(out.reshape(m, L), X.T)
+    else:
+        out[:] = X.T.reshape(-1)[:n]
+    return out
+
+
+_SMALL = 4096  # below this many steps the plain loop is as fast
+
+
+def _blocked_scan(X: np.ndarray, F: np.ndarray, f_min: float) -> None:
+    """Solve y_t = x_t + f_t y_{t+1} in place for a sequence laid out as L rows x m blocks.
+
+    Column k of X is block k of the sequence (steps k*L .. k*L + L - 1) and row j is step j of every
+    block, so one numpy operation advances all m blocks by one step: a loop of L steps, not L * m.
+    Afterwards X holds y within each block, ``local``, and F holds P_j = f_j f_{j+1} ... f_{L-1}, the
+    weight with which the true value just after the block reaches step j. The true values at the block
+    starts obey the same recursion one level up (x = local start, f = P start): solved recursively, then
+    one multiply-add spreads them back. Nothing is divided by a power of f, so nothing overflows. Products
+    below 1e-250 are flushed to zero (times a finite carry they are far below float64 resolution, and
+    left alone they would sink into slow subnormal arithmetic); ``f_min`` > 0, the smallest nonzero f,
+    says how often that flush must run.
+    """
+    L, m = X.shape
+    f_min = min(max(f_min, 1e-250), 1.0)
+    flush = max(1, int(40 / -np.log10(f_min))) if f_min < 1.0 else L  # steps that can lose 40 decades
+    tmp = np.empty(m)
+    for j in range(L - 2, -1, -1):
+        np.multiply(F[j], X[j + 1], out=tmp)
+        X[j] += tmp
+        F[j] *= F[j + 1]
+        if (L - 1 - j) % flush == 0:
+            F[j] *= F[j] > 1e-250
+    starts = _scan(X[0].copy(), F[0].copy(), f_min ** L)  # the true y at every block start
     carry = np.zeros(m)
     carry[:-1] = starts[1:]  # what flows into block k from block k + 1
-    Y += P * carry
-    return Y.T.reshape(-1)[:n]
+    F *= carry
+    X += F
+
+
+def _scan(x: np.ndarray, f: np.ndarray, f_min: float) -> np.ndarray:
+    """y_t = x_t + f_t y_{t+1} for a general f in [0, 1] (used one level up by :func:`_blocked_scan`)."""
+    n = len(x)
+    if n <= _SMALL:
+        y, acc = np.empty(n), 0.0
+        for t in range(n - 1, -1, -1):
+            acc = x[t] + f[t] * acc
+            y[t] = acc
+        return y
+    L = int(np.sqrt(n))
+    m = -(-n // L)
+    x = np.concatenate([x, np.zeros(m * L - n)])
+    f = np.concatenate([f, np.zeros(m * L - n)])
+    X, F = np.ascontiguousarray(x.reshape(m, L).T), np.ascontiguousarray(f.reshape(m, L).T)
+    _blocked_scan(X, F, f_min)
+    return X.T.reshape(-1)[:n]
 
 
 # ----------------------------------------------------------------------------- the labels
@@ -149,12 +188,17 @@ def returns_to_go(rewards, terminals, timeouts, gamma: float = 1.0, bootstrap=No
     if bootstrap is not None:
         b = _as_float("bootstrap", bootstrap, n)
         x = r + gamma * np.where(ends & ~term, b, 0.0)
-    return discounted_cumsum(x, np.where(ends, 0.0, gamma), f_min=gamma)
+    return discounted_cumsum(x, gamma, ends)
 
 
 def td_errors(rewards, values, next_values, terminals, gamma: float) -> np.ndarray:
-    """Eq. 2: delta_t = r_t + gamma (1 - terminal_t) V(s'_t) - V(s_t)."""
-    return rewards + np.where(terminals, 0.0, gamma * next_values) - values
+    """Eq. 2: delta_t = r_t + gamma (1 - terminal_t) V(s'_t) - V(s_t), as float64 (in-place steps:
+    this runs on a million transitions every time a slider moves)."""
+    delta = np.multiply(next_values, gamma, dtype=np.float64)
+    delta *= ~np.asarray(terminals, dtype=bool)
+    delta += rewards
+    delta -= values
+    return delta
 
 
 def gae(rewards, values, next_values, terminals, timeouts, gamma: float = 0.99, lam: float = 0.0):
@@ -173,7 +217,7 @@ def gae(rewards, values, next_values, terminals, timeouts, gamma: float = 0.99, 
     delta = td_errors(r, v, nv, term, gamma)
     if lam == 0.0:
         return delta
-    return discounted_cumsum(delta, np.where(ends, 0.0, gamma * lam), f_min=gamma * lam)
+    return discounted_cumsum(delta, gamma * lam, ends, out=delta)
 
 
 def reference_gae(rewards, values, next_values, terminals, timeouts, gamma: float, lam: float):

@@ -1,0 +1,224 @@
+"""GAE and return-to-go: analytic cases, the vectorised scan against the plain loop, relabelling."""
+import numpy as np
+import pytest
+
+from cgm_lite import gae as G
+from cgm_lite.dataset import OfflineDataset
+
+
+def random_episodes(n, seed, p_end=0.01):
+    """Random rewards and values with random episode ends, half terminals, half timeouts; within an
+    episode V(s'_t) = V(s_{t+1}) as in real data."""
+    rng = np.random.default_rng(seed)
+    r = rng.normal(size=n)
+    v = rng.normal(size=n)
+    ends = rng.random(n) < p_end
+    term = ends & (rng.random(n) < 0.5)
+    tout = ends & ~term
+    nv = np.append(v[1:], rng.normal())
+    nv[ends] = rng.normal(size=int(ends.sum()))  # s' after an episode end is not the next row's state
+    return r, v, nv, term, tout
+
+
+# ----------------------------------------------------------------------------- the scan
+
+@pytest.mark.parametrize("n", [1, 7, 4096, 4097, 20_000, 123_457])
+@pytest.mark.parametrize("discount", [0.0, 0.3 * 0.99, 0.95 * 0.99, 0.99, 1.0])
+def test_discounted_cumsum_equals_loop(n, discount):
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=n)
+    ends = rng.random(n) < 0.004
+    ends[-1] = True
+    got = G.discounted_cumsum(x, discount, ends)
+    want = G.reference_discounted_cumsum(x, discount, ends)
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+def test_discounted_cumsum_small_discount_long_episode_no_underflow_trouble():
+    # one 200k-step episode with discount 1e-3: products underflow long before the block ends
+    n = 200_000
+    x = np.random.default_rng(0).normal(size=n)
+    ends = np.zeros(n, bool)
+    ends[-1] = True
+    for d in (1e-3, 1e-30):
+        np.testing.assert_allclose(G.discounted_cumsum(x, d, ends),
+                                   G.reference_discounted_cumsum(x, d, ends), rtol=1e-12, atol=1e-12)
+
+
+def test_discounted_cumsum_discount_one_without_ends_is_reverse_cumsum():
+    x = np.arange(10_000, dtype=float)
+    ends = np.zeros(10_000, bool)
+    ends[-1] = True
+    np.testing.assert_allclose(G.discounted_cumsum(x, 1.0, ends), np.cumsum(x[::-1])[::-1])
+
+
+def test_discounted_cumsum_writes_into_out():
+    x = np.random.default_rng(1).normal(size=10_000)
+    ends = np.zeros(10_000, bool)
+    want = G.reference_discounted_cumsum(x, 0.9, ends)
+    out = x.copy()
+    assert G.discounted_cumsum(out, 0.9, ends, out=out) is out
+    np.testing.assert_allclose(out, want, rtol=1e-10, atol=1e-12)
+
+
+# ----------------------------------------------------------------------------- GAE
+
+@pytest.mark.parametrize("lam", [0.0, 0.3, 0.95, 1.0])
+@pytest.mark.parametrize("n", [50, 30_000])
+def test_gae_equals_reference_loop(lam, n):
+    r, v, nv, term, tout = random_episodes(n, seed=int(lam * 100) + n)
+    got = G.gae(r, v, nv, term, tout, 0.99, lam)
+    want = G.reference_gae(r, v, nv, term, tout, 0.99, lam)
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+def test_gae_lambda_zero_is_td_error():
+    r, v, nv, term, tout = random_episodes(1000, seed=3)
+    td = r + 0.9 * (1 - term) * nv - v
+    np.testing.assert_allclose(G.gae(r, v, nv, term, tout, 0.9, 0.0), td)
+
+
+def test_gae_lambda_one_is_monte_carlo_return_minus_value():
+    r, v, nv, term, tout = random_episodes(5000, seed=4, p_end=0.02)
+    gamma = 0.97
+    mc = G.returns_to_go(r, term, tout, gamma, bootstrap=nv)
+    np.testing.assert_allclose(G.gae(r, v, nv, term, tout, gamma, 1.0), mc - v, rtol=1e-9, atol=1e-9)
+
+
+def test_hand_computed_three_steps_with_terminal():
+    # one episode of three steps that ends in a terminal: no bootstrap after the last step
+    r = np.array([1.0, 2.0, 3.0])
+    v = np.array([0.5, 1.0, 1.5])
+    nv = np.array([1.0, 1.5, 9.0])  # 9.0 must be ignored (terminal)
+    term = np.array([False, False, True])
+    tout = np.zeros(3, bool)
+    g, lam = 0.9, 0.5
+    d2 = 3.0 - 1.5  # 1.5
+    d1 = 2.0 + 0.9 * 1.5 - 1.0  # 2.35
+    d0 = 1.0 + 0.9 * 1.0 - 0.5  # 1.4
+    want = [d0 + 0.45 * d1 + 0.45 ** 2 * d2, d1 + 0.45 * d2, d2]
+    np.testing.assert_allclose(G.gae(r, v, nv, term, tout, g, lam), want)
+    assert want[2] == pytest.approx(1.5)
+
+
+def test_hand_computed_three_steps_with_timeout():
+    # the same episode cut by the time limit: the last step bootstraps from V(s') = 9.0
+    r = np.array([1.0, 2.0, 3.0])
+    v = np.array([0.5, 1.0, 1.5])
+    nv = np.array([1.0, 1.5, 9.0])
+    term = np.zeros(3, bool)
+    tout = np.array([False, False, True])
+    d2 = 3.0 + 0.9 * 9.0 - 1.5  # 9.6
+    d1, d0 = 2.35, 1.4
+    want = [d0 + 0.45 * d1 + 0.45 ** 2 * d2, d1 + 0.45 * d2, d2]
+    np.testing.assert_allclose(G.gae(r, v, nv, term, tout, 0.9, 0.5), want)
+
+
+def test_gae_resets_at_episode_end():
+    # two episodes: changing the second never changes the first (no leak backwards across the boundary)
+    r, v, nv, term, tout = random_episodes(200, seed=5, p_end=0.0)
+    tout[99] = True
+    a = G.gae(r, v, nv, term, tout, 0.99, 0.95)
+    r2 = r.copy()
+    r2[100:] += 100.0
+    b = G.gae(r2, v, nv, term, tout, 0.99, 0.95)
+    np.testing.assert_array_equal(a[:100], b[:100])
+    assert not np.allclose(a[100:], b[100:])
+
+
+def test_gae_last_row_of_dataset_bootstraps():
+    # the dataset's last transition is an episode end that is neither terminal nor timeout: bootstrap
+    a = G.gae([1.0], [0.0], [10.0], [False], [False], 0.5, 1.0)
+    assert a[0] == pytest.approx(6.0)
+
+
+def test_returns_to_go_undiscounted_and_discounted():
+    r = np.array([1.0, 1.0, 1.0, 2.0, 2.0])
+    term = np.array([False, False, True, False, False])
+    tout = np.array([False, False, False, False, True])
+    np.testing.assert_allclose(G.returns_to_go(r, term, tout), [3, 2, 1, 4, 2])
+    np.testing.assert_allclose(G.returns_to_go(r, term, tout, 0.5), [1.75, 1.5, 1, 3, 2])
+    # bootstrap only past the timeout, not past the terminal
+    np.testing.assert_allclose(G.returns_to_go(r, term, tout, 0.5, bootstrap=[9, 9, 9, 9, 8]),
+                               [1.75, 1.5, 1, 3 + 0.25 * 8, 2 + 0.5 * 8])
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(lam=-0.1), "lam"), (dict(lam=1.5), "lam"), (dict(lam=float("nan")), "lam"),
+    (dict(gamma=0.0), "gamma"), (dict(gamma=1.01), "gamma"),
+])
+def test_gae_bad_hyperparameters(kw, match):
+    r, v, nv, term, tout = random_episodes(10, seed=0)
+    args = dict(gamma=0.99, lam=0.5) | kw
+    with pytest.raises(ValueError, match=match):
+        G.gae(r, v, nv, term, tout, **args)
+
+
+def test_gae_bad_arrays():
+    r, v, nv, term, tout = random_episodes(10, seed=0)
+    with pytest.raises(ValueError, match="values has length 9"):
+        G.gae(r, v[:9], nv, term, tout)
+    with pytest.raises(ValueError, match="terminals"):
+        G.gae(r, v, nv, term[:9], tout)
+    bad = v.copy()
+    bad[4] = np.nan
+    with pytest.raises(ValueError, match="values holds a non-finite value .* at index 4"):
+        G.gae(r, bad, nv, term, tout)
+    both = term.copy()
+    both[2] = tout[2] = True
+    with pytest.raises(ValueError, match="both terminal and timeout"):
+        G.gae(r, v, nv, both, tout)
+    with pytest.raises(ValueError, match="booleans"):
+        G.gae(r, v, nv, np.full(10, 2), tout)
+    with pytest.raises(ValueError, match="rewards holds a non-finite"):
+        G.returns_to_go(np.full(3, np.inf), [0, 0, 1], [0, 0, 0])
+
+
+# ----------------------------------------------------------------------------- D^AE
+
+def tiny_dataset():
+    obs = np.arange(6, dtype=np.float32)[:, None]
+    next_obs = obs + 1
+    return OfflineDataset(observations=obs, actions=np.zeros((6, 1)), rewards=[1, 0, 2, 1, 1, 3],
+                          next_observations=next_obs, terminals=[0, 0, 1, 0, 0, 0],
+                          timeouts=[0, 0, 0, 0, 0, 1])
+
+
+def test_relabel_matches_gae_and_normalises_like_act():
+    ds = tiny_dataset()
+    value_fn = lambda o: 0.5 * o[:, 0]  # noqa: E731
+    d_ae = G.relabel(ds, value_fn, gamma=0.9, lam=0.7, normalize="none", reward_scale=2.0)
+    raw = G.gae(ds.rewards * 2.0, 0.5 * ds.observations[:, 0], 0.5 * ds.next_observations[:, 0],
+                ds.terminals, ds.timeouts, 0.9, 0.7)
+    np.testing.assert_allclose(d_ae.advantages, raw, rtol=1e-6)
+    act = G.relabel(ds, value_fn, gamma=0.9, lam=0.7, normalize="act", reward_scale=2.0)
+    nz = raw[raw != 0]
+    np.testing.assert_allclose(act.advantages, raw / nz.std() * 2.0, rtol=1e-6)
+    assert act.adv_factor == pytest.approx(2.0 / nz.std())
+    # no mean-centring: signs are kept
+    np.testing.assert_array_equal(np.sign(act.advantages), np.sign(raw))
+    assert act.advantages.dtype == np.float32 and act.observations is ds.observations
+
+
+def test_relabel_uses_the_value_functions_reward_scale():
+    class Scaled:
+        reward_scale = 3.0
+
+        def predict(self, o):
+            return np.zeros(len(o))
+    d_ae = G.relabel(tiny_dataset(), Scaled(), gamma=0.9, lam=0.0, normalize="none")
+    np.testing.assert_allclose(d_ae.advantages, tiny_dataset().rewards * 3.0)
+
+
+def test_relabel_bad_input():
+    ds = tiny_dataset()
+    with pytest.raises(ValueError, match="normalize"):
+        G.relabel(ds, lambda o: o[:, 0], normalize="zscore")
+    with pytest.raises(ValueError, match="lam"):
+        G.relabel(ds, lambda o: o[:, 0], lam=2.0)
+    with pytest.raises(ValueError, match="returned 1 values"):
+        G.relabel(ds, lambda o: np.zeros(1))
+    with pytest.raises(ValueError, match="dataset must be an OfflineDataset"):
+        G.relabel({"observations": 1}, lambda o: o)
+    with pytest.raises(ValueError, match="vary"):
+        G.normalize_advantages(np.zeros(5))
