@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
 def _registrars():
     """Later stages add their commands here (datasets, train, evaluate, pipeline)."""
     regs = []
-    for mod in ("cgm_lite.data_cli",):
+    for mod in ("cgm_lite.data_cli", "cgm_lite.pipeline_cli"):
         try:
             regs.append(__import__(mod, fromlist=["register"]).register)
         except ModuleNotFoundError as e:

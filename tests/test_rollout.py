@@ -1,0 +1,120 @@
+"""The test-time loop: what each algorithm is fed at step t, batched = sequential, agents round-trip."""
+import numpy as np
+import pytest
+import torch
+
+from cgm_lite.data import load_dataset
+from cgm_lite.pipeline import AdvantageSettings, load_agent, train_agent
+from cgm_lite.presets import make_config
+from cgm_lite.rollout import Agent, act, evaluate
+
+
+class Recorder(torch.nn.Module):
+    """A stand-in policy that records its inputs and returns a fixed action."""
+
+    def __init__(self, cfg):
+        super().__init__()
+        self.cfg, self.calls = cfg, []
+
+    def forward(self, states, actions, cond, mask, timesteps):
+        self.calls.append((states.clone(), actions.clone(), cond.clone(), mask.clone(), timesteps.clone()))
+        return torch.full((states.shape[0], states.shape[1], self.cfg.act_dim), 0.1)
+
+
+class ConstPredictor:
+    def __init__(self):
+        self.seen = []
+
+    def predict(self, obs):
+        self.seen.append(np.array(obs))
+        return np.full(len(obs), 0.5)
+
+
+def agent(algo, **kw):
+    cfg = make_config("lesson", 11, 3, context=4)
+    base = dict(state_mean=np.zeros(11, np.float32), state_std=np.ones(11, np.float32), context=4,
+                env_id="Hopper-v5")
+    return Agent(algo, Recorder(cfg), **(base | kw))
+
+
+def test_rtg_loop_decreases_by_the_rewards():
+    ag = agent("dt", target_return=100.0)
+    res = evaluate(ag, episodes=1, seed=0, max_steps=6)
+    conds = [c[2] for c in ag.model.calls]  # (1, K) each
+    assert conds[0][0, -1].item() == pytest.approx(100.0)
+    # at step 5 the window holds R_2..R_5; R_t+1 = R_t - r_t, so R_5 = 100 - (r_0+..+r_4)
+    assert len(conds) == res.lengths[0] == 6
+    assert conds[5][0, :-1].tolist() == pytest.approx(conds[4][0, 1:].tolist())  # the window slides
+    first5 = 100.0 - conds[5][0, -1].item()
+    assert 0 < first5 < res.returns[0]
+
+
+def test_cgm_loop_asks_the_predictor_every_step_and_hides_a_t():
+    pred = ConstPredictor()
+    ag = agent("cgm", predictor=pred)
+    evaluate(ag, episodes=2, seed=0, max_steps=5)
+    assert len(pred.seen) == 5 and pred.seen[0].shape == (2, 11)  # raw states, both envs, every step
+    s, a, c, m, ts = ag.model.calls[4]
+    assert m[0].tolist() == [True] * 4 and ts[0].tolist() == [1, 2, 3, 4]
+    assert torch.all(a[:, -1] == 0) and torch.allclose(a[:, :-1], torch.tensor(0.1))
+    assert torch.allclose(c, torch.tensor(0.5))
+    s0, _, _, m0, _ = ag.model.calls[0]
+    assert m0[0].tolist() == [False, False, False, True] and torch.all(s0[:, :3] == 0)
+
+
+def test_act_window_is_left_padded():
+    ag = agent("cgm", predictor=ConstPredictor())
+    states = np.arange(2 * 6 * 11, dtype=np.float32).reshape(2, 6, 11)
+    act(ag, states, np.zeros((2, 6, 3), np.float32), np.zeros((2, 6), np.float32), t=1)
+    s, _, _, m, ts = ag.model.calls[-1]
+    assert m[0].tolist() == [False, False, True, True] and ts[0].tolist() == [0, 0, 0, 1]
+    assert torch.equal(s[0, 2:], torch.from_numpy(states[0, :2]))
+
+
+def test_agent_bad_input():
+    with pytest.raises(ValueError, match="needs its predictor"):
+        agent("cgm")
+    with pytest.raises(ValueError, match="needs a target_return"):
+        agent("dt")
+    with pytest.raises(ValueError, match="unknown algo 'ppo'"):
+        agent("ppo")
+    with pytest.raises(ValueError, match="episodes must be a positive integer"):
+        evaluate(agent("bc"), episodes=0)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return load_dataset("hopper-medium-replay", size=3000, progress=False)
+
+
+@pytest.mark.parametrize("algo", ["bc", "dt", "cgm-noae", "cgm"])
+def test_train_save_load_evaluate_batched_equals_sequential(tmp_path, small, algo):
+    settings = AdvantageSettings(value_steps=20, predictor_steps=20)
+    res = train_agent(small, algo, "lesson", steps=6, out_dir=tmp_path, progress=False, settings=settings)
+    assert res.steps == 6
+    ag = load_agent(tmp_path / "checkpoint.pt", env_id="Hopper-v5")
+    assert ag.algo == algo and ag.info["dataset"] == "hopper-medium-replay"
+    a = evaluate(ag, episodes=3, seed=7, max_steps=60)
+    b = evaluate(ag, episodes=3, seed=7, max_steps=60, batched=False)
+    np.testing.assert_allclose(a.returns, b.returns, rtol=1e-4)
+    np.testing.assert_array_equal(a.lengths, b.lengths)
+    with pytest.raises(ValueError, match="trained for Hopper-v5, not Walker2d-v5"):
+        load_agent(tmp_path / "checkpoint.pt", env_id="Walker2d-v5")
+
+
+def test_cli_train_then_evaluate(tmp_path):
+    import json
+    import subprocess
+    import sys
+    run = lambda *a: subprocess.run([sys.executable, "-m", "cgm_lite", *a], capture_output=True,  # noqa
+                                    text=True, timeout=300)
+    p = run("train", "--dataset", "hopper-medium-replay", "--size", "2000", "--algo", "bc", "--steps", "5",
+            "--out", str(tmp_path))
+    assert p.returncode == 0, p.stderr
+    p = run("evaluate", "--checkpoint", str(tmp_path / "checkpoint.pt"), "--episodes", "2",
+            "--json", str(tmp_path / "e.json"))
+    assert p.returncode == 0, p.stderr
+    out = json.loads((tmp_path / "e.json").read_text())
+    assert out["episodes"] == 2 and out["algo"] == "bc" and "normalized_mean" in out
+    p = run("evaluate", "--checkpoint", str(tmp_path / "missing.pt"))
+    assert p.returncode == 2 and "no checkpoint at" in p.stderr
