@@ -28,6 +28,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("env", choices=sorted(MEDIUM_BAND))
     ap.add_argument("--max-step", type=int, default=None, help="ignore snapshots after this env step")
+    ap.add_argument("--rechoose-medium", action="store_true",
+                    help="choose medium again even if levels.json already has one inside the band (the "
+                         "default keeps it, so medium and medium-replay stay fixed while expert improves)")
     args = ap.parse_args(argv)
     folder = ROOT / "data" / "policies" / args.env
     cards = []
@@ -41,7 +44,11 @@ def main(argv=None) -> int:
     ret = lambda c: c["evaluation"]["return_mean"]  # noqa: E731
     lo, hi = MEDIUM_BAND[args.env]
     inside = [fc for fc in cards if lo <= ret(fc[1]) <= hi]
-    if inside:
+    old = json.loads((folder / "levels.json").read_text()) if (folder / "levels.json").exists() else {}
+    kept = [fc for fc in inside if fc[0] == old.get("medium")]
+    if kept and not args.rechoose_medium:
+        medium = kept[0]
+    elif inside:
         medium = min(inside, key=lambda fc: abs(ret(fc[1]) - (lo + hi) / 2))
     else:
         below = [fc for fc in cards if ret(fc[1]) < lo] or cards
