@@ -44,7 +44,9 @@ def _as_float(name: str, x, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} must be 1-D, got shape {a.shape}")
     if n is not None and len(a) != n:
         raise ValueError(f"{name} has length {len(a)} but rewards has length {n}; all arrays must match")
-    if not np.isfinite(np.add.reduce(a, dtype=np.float64)):  # one pass; NaN and inf survive a sum
+    with np.errstate(over="ignore", invalid="ignore"):
+        total = a.sum()  # one pass: a NaN or inf anywhere makes the sum non-finite
+    if not np.isfinite(total):  # (or the sum overflowed: then look element by element)
         bad = ~np.isfinite(a)
         if bad.any():
             i = int(np.argmax(bad))
@@ -194,10 +196,10 @@ def returns_to_go(rewards, terminals, timeouts, gamma: float = 1.0, bootstrap=No
 def td_errors(rewards, values, next_values, terminals, gamma: float) -> np.ndarray:
     """Eq. 2: delta_t = r_t + gamma (1 - terminal_t) V(s'_t) - V(s_t), as float64 (in-place steps:
     this runs on a million transitions every time a slider moves)."""
-    delta = np.multiply(next_values, gamma, dtype=np.float64)
-    delta *= ~np.asarray(terminals, dtype=bool)
-    delta += rewards
-    delta -= values
+    delta = np.asarray(next_values, dtype=np.float64) * gamma
+    np.putmask(delta, np.asarray(terminals, dtype=bool), 0.0)
+    np.add(delta, rewards, out=delta)
+    np.subtract(delta, values, out=delta)
     return delta
 
 

@@ -222,3 +222,34 @@ def test_relabel_bad_input():
         G.relabel({"observations": 1}, lambda o: o)
     with pytest.raises(ValueError, match="vary"):
         G.normalize_advantages(np.zeros(5))
+
+
+# ----------------------------------------------------------------------------- the stitching toy
+
+def test_crossing_toy_rtg_is_poisoned_and_ae_is_not():
+    from cgm_lite.exercises_advantage import crossing_toy, toy_advantages
+    toy = crossing_toy()
+    d = toy.dataset
+    rtg = G.returns_to_go(d.rewards, d.terminals, d.timeouts)
+    t_right = [toy.label(t) for t in range(len(d))].index("S -> X")
+    t_up = [toy.label(t) for t in range(len(d))].index("S -> Y1")
+    assert rtg[t_right] == -11 and rtg[t_up] == 6  # return-to-go prefers the detour
+    ae = toy_advantages(toy, lam=0.0, sigma=0.99)
+    assert ae[t_right] > ae[t_up]  # the advantage prefers the short way (the stitch)
+    assert toy_advantages(toy, lam=1.0)[t_right] < toy_advantages(toy, lam=1.0)[t_up]
+    # relabel with the toy's exact value function gives the same labels
+    d_ae = G.relabel(d, toy.value_fn(0.99), gamma=0.99, lam=0.0, normalize="none")
+    np.testing.assert_allclose(d_ae.advantages, ae, rtol=1e-6)
+
+
+def test_stitching_lambda_checker():
+    from cgm_lite import exercises_advantage as E
+    lam = E.stitching_lambda()
+    toy = E.crossing_toy()
+    right = [toy.label(t) for t in range(len(toy.state))].index("S -> X")
+    up = [toy.label(t) for t in range(len(toy.state))].index("S -> Y1")
+    below, above = E.toy_advantages(toy, lam - 1e-4), E.toy_advantages(toy, lam + 1e-4)
+    assert below[right] > below[up] and above[right] < above[up]
+    E.check_stitching_lambda(lam + 5e-4)
+    with pytest.raises(AssertionError, match="not quite"):
+        E.check_stitching_lambda(lam + 0.01)

@@ -215,3 +215,19 @@ def test_tabular_values_chain_and_branch():
     assert high[3] == 0.0  # nothing leaves state 3
     with pytest.raises(ValueError, match="state ids"):
         V.tabular_expectile_values(s, [1, 9, 2, 3], r, term, 4, 0.5)
+
+
+def test_polyak_steps_checker():
+    from cgm_lite import exercises_advantage as E
+    online, target = torch.nn.Linear(1, 1, bias=False), torch.nn.Linear(1, 1, bias=False)
+    with torch.no_grad():
+        online.weight.fill_(1.0)
+        target.weight.fill_(0.0)
+    k = 0
+    while 1.0 - target.weight.item() > 0.1 + 1e-9:
+        V.polyak_update(target, online, 5e-3)
+        k += 1
+    assert k == E.polyak_steps(5e-3, 0.9) == 460
+    E.check_polyak_steps(460)
+    with pytest.raises(AssertionError, match="not quite"):
+        E.check_polyak_steps(200)
