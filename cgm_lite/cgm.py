@@ -96,12 +96,15 @@ class CGM(nn.Module):
                                         cfg.pos_base, head="transformer" if ab == "f" else "mlp",
                                         n_layers=n, n_heads=cfg.n_heads, ffn_mult=cfg.ffn_mult)
 
-    def encode(self, states, actions, mask=None, timesteps=None, hide_actions=None, causal: bool = True):
+    def encode(self, states, actions, mask=None, timesteps=None, hide_actions=None, causal: bool = True,
+               need_actions: bool = True):
         """Eq. 8-13: (H_bar^S, H_bar^A), each (B, K, embed_dim).
 
         ``hide_actions`` (B, K) bool replaces those action tokens by a learned mask token (SMART's
         masked objectives); ``causal=False`` lifts the time rule in the inter-modal attention (masked
-        hindsight control only). Inputs are assumed validated (see :meth:`forward`).
+        hindsight control only). ``need_actions=False`` skips what only H_bar^A needs (the action half
+        of the last dual block; the whole action stream in ablation (e)) and returns (H_bar^S, None):
+        the decoder reads H_bar^S alone, so :meth:`forward` does this. Inputs are assumed validated.
         """
         B, K = states.shape[:2]
         positions = window_positions(timesteps, K, states.device)
@@ -109,8 +112,9 @@ class CGM(nn.Module):
         if hide_actions is not None:
             ha = torch.where(hide_actions.unsqueeze(-1), self.mask_token.to(ha.dtype), ha)
         hs, ha = self.drop(hs), self.drop(ha)
+        skip_a = not need_actions and self.cfg.ablation == "e"             # (e): H^A feeds nothing
         for block_s, block_a in zip(self.intra_s, self.intra_a):            # Eq. 9-10
-            hs, ha = block_s(hs, mask), block_a(ha, mask)
+            hs, ha = block_s(hs, mask), (ha if skip_a else block_a(ha, mask))
         if self.cfg.ablation == "c":
             pe = sinusoidal_positions(positions, hs.shape[-1], self.cfg.pos_base).to(hs.dtype)
             x = interleave(hs + pe, ha + pe)
@@ -119,16 +123,18 @@ class CGM(nn.Module):
                 x = block(x, token_mask, causal)
             hs, ha = deinterleave(x)
         else:
+            last = len(self.inter) - 1
             for i, block in enumerate(self.inter):                          # Eq. 11-13
-                hs, ha = block(hs, ha, mask, positions if i == 0 else None, causal)
-        return self.ln_s(hs), self.ln_a(ha)
+                hs, ha = block(hs, ha, mask, positions if i == 0 else None, causal,
+                               need_actions=need_actions or i < last)
+        return self.ln_s(hs), (self.ln_a(ha) if need_actions else None)
 
     def forward(self, states, actions, cond, mask=None, timesteps=None):
         states, actions, cond, mask, timesteps = check_inputs(self.cfg, states, actions, cond, mask,
                                                               timesteps)
         if cond is None:
             raise ValueError("cond (advantages or returns-to-go, (B, K)) is required")
-        hs, _ = self.encode(states, actions, mask, timesteps)
+        hs, _ = self.encode(states, actions, mask, timesteps, need_actions=False)
         positions = window_positions(timesteps, states.shape[1], states.device)
         return self.decoder(cond / self.cfg.cond_scale, hs, mask, positions)   # Eq. 14-15
 

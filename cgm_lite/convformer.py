@@ -37,6 +37,32 @@ def causal_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | No
     return F.conv1d(xt, weight, bias, groups=groups).transpose(1, 2)
 
 
+def causal_conv_matrix(weight: torch.Tensor, K: int) -> torch.Tensor:
+    """The depthwise causal convolution over K steps as one matrix per channel, (C, K, K).
+
+    ``weight`` (C, 1, L) as in a depthwise ``nn.Conv1d``. Entry [c, i, j] = w_c[L-1-(i-j)] when
+    0 <= i-j < L, else 0: lower triangular (causal) and banded (L taps). Notebook 04 draws it.
+    """
+    C, _, L = weight.shape
+    t = torch.arange(K, device=weight.device)
+    lag = t[:, None] - t[None, :]                                   # i - j
+    tap = torch.where((lag >= 0) & (lag < L), L - 1 - lag, torch.full_like(lag, L))
+    w = torch.cat([weight[:, 0, :], weight.new_zeros(C, 1)], dim=1)  # tap L = the zero entry
+    return w[:, tap]
+
+
+def depthwise_causal_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None):
+    """Same result as ``causal_conv1d(x, weight, bias, groups=C)``, computed as a batched matmul.
+
+    For short windows (K = 20) one (K x K) matrix per channel is cheaper on a CPU than the depthwise
+    convolution kernel, mostly in the backward pass (see benchmarks/bench_mdi_update.py).
+    """
+    B, K, C = x.shape
+    y = torch.bmm(causal_conv_matrix(weight, K).to(x.dtype), x.permute(2, 1, 0).contiguous())  # (C,K,B)
+    y = y.permute(2, 1, 0)
+    return y if bias is None else y + bias.to(y.dtype)
+
+
 def receptive_field(window: int, n_convs: int = 2) -> int:
     """How many steps (the current one included) ``n_convs`` stacked causal convolutions see."""
     if window < 1 or n_convs < 1:
@@ -61,8 +87,12 @@ class ConvBlock(nn.Module):
         self.convs = nn.ModuleList(nn.Conv1d(dim, dim, window, groups=self.groups) for _ in range(2))
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        depthwise = self.groups == x.shape[-1] > 1
         for conv in self.convs:
-            x = F.relu(causal_conv1d(_zero_padding(x, mask), conv.weight, conv.bias, self.groups))
+            x = _zero_padding(x, mask)
+            x = depthwise_causal_conv(x, conv.weight, conv.bias) if depthwise else \
+                causal_conv1d(x, conv.weight, conv.bias, self.groups)
+            x = F.relu(x)
         return x
 
 

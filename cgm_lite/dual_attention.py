@@ -72,22 +72,30 @@ def dual_attention_rule(n: int) -> tuple[torch.Tensor, torch.Tensor]:
     return state_allowed, action_allowed
 
 
-def allowed_keys(length: int, mask: torch.Tensor | None, causal: bool = True) -> torch.Tensor | None:
-    """Bool (B, 1, L, L) table of which key each query may attend to (None: everything may be seen).
+def allowed_keys(q_order: torch.Tensor, k_order: torch.Tensor, q_real: torch.Tensor | None = None,
+                 k_real: torch.Tensor | None = None, causal: bool = True) -> torch.Tensor | None:
+    """Bool (B or 1, 1, Lq, Lk) table of which key each query may attend to (None: all of them).
 
-    ``mask`` (B, L) marks real tokens. A real query never sees a padded key; a padded query may see
-    every key it is causally allowed to (it always has one, itself), so no softmax row is empty and
-    padded outputs stay finite (they are ignored downstream).
+    ``q_order`` (Lq,) and ``k_order`` (Lk,) place queries and keys on one time line (the interleaved
+    order s1=0, a1=1, s2=2, ...); causal means a query sees the keys at or before its own place.
+    ``q_real`` (B, Lq) / ``k_real`` (B, Lk) mark real tokens: a real query never sees a padded key, a
+    padded query may see every key it is causally allowed to (it always has one, itself), so no softmax
+    row is empty and padded outputs stay finite (they are ignored downstream).
     """
-    if mask is None and not causal:
+    if not causal and k_real is None:
         return None
-    device = None if mask is None else mask.device
-    allowed = torch.ones(1, length, length, dtype=torch.bool, device=device)
+    allowed = torch.ones(1, len(q_order), len(k_order), dtype=torch.bool, device=q_order.device)
     if causal:
-        allowed = allowed.tril()
-    if mask is not None:
-        allowed = allowed & (mask.unsqueeze(1) | ~mask.unsqueeze(2))  # (B, Lq, Lk)
+        allowed = allowed & (k_order[None, :] <= q_order[:, None])
+    if k_real is not None:
+        allowed = allowed & (k_real.unsqueeze(1) | ~q_real.unsqueeze(2))  # (B, Lq, Lk)
     return allowed.unsqueeze(1)
+
+
+def causal_keys(length: int, mask: torch.Tensor | None, causal: bool = True, device=None):
+    """:func:`allowed_keys` for self-attention over one sequence of ``length`` tokens."""
+    order = torch.arange(length, device=device if mask is None else mask.device)
+    return allowed_keys(order, order, mask, mask, causal)
 
 
 def multihead_attention(q, k, v, n_heads: int, allowed=None, causal=False, dropout_p: float = 0.0,
@@ -139,26 +147,34 @@ class DualTransformerBlock(nn.Module):
         self.ffn_s = FeedForward(dim, ffn_mult, dropout)
         self.ffn_a = FeedForward(dim, ffn_mult, dropout)
 
-    def _run(self, hs, ha, mask, positions, causal, need_weights):
+    def _run(self, hs, ha, mask, positions, causal, need_weights, need_actions=True):
         if positions is not None:  # Eq. 11
             pe = sinusoidal_positions(positions, hs.shape[-1], self.pos_base).to(hs.dtype)
             hs, ha = hs + pe, ha + pe
+        N = hs.shape[1]
         ns, na = self.ln_s(hs), self.ln_a(ha)
         k, v = self.kv(interleave(ns, na)).chunk(2, dim=-1)              # Eq. 12, keys/values of H_bar
-        q = interleave(self.q_s(ns), self.q_a(na))                       # Q^S at 2t, Q^A at 2t+1
-        token_mask = None if mask is None else mask.repeat_interleave(2, dim=1)
-        allowed = allowed_keys(q.shape[1], token_mask, causal) if token_mask is not None else None
-        x, w = multihead_attention(q, k, v, self.n_heads, allowed, causal and allowed is None,
+        k_order = torch.arange(2 * N, device=hs.device)
+        k_real = None if mask is None else mask.repeat_interleave(2, dim=1)
+        if need_actions:
+            q, q_order, q_real = interleave(self.q_s(ns), self.q_a(na)), k_order, k_real  # Q^S, Q^A
+        else:  # the state queries alone (at places 2t): all the decoder needs from the last block
+            q, q_order, q_real = self.q_s(ns), 2 * torch.arange(N, device=hs.device), mask
+        fast_causal = causal and mask is None and need_actions          # plain lower-triangular mask
+        allowed = None if fast_causal else allowed_keys(q_order, k_order, q_real, k_real, causal)
+        x, w = multihead_attention(q, k, v, self.n_heads, allowed, fast_causal,
                                    self.dropout if self.training else 0.0, need_weights)  # Eq. 13
-        xs, xa = deinterleave(x)
+        xs, xa = deinterleave(x) if need_actions else (x, None)
         hs = hs + self.drop(self.out_s(xs))
-        ha = ha + self.drop(self.out_a(xa))
         hs = hs + self.ffn_s(self.ln2_s(hs))
-        ha = ha + self.ffn_a(self.ln2_a(ha))
-        return hs, ha, w
+        if need_actions:
+            ha = ha + self.drop(self.out_a(xa))
+            ha = ha + self.ffn_a(self.ln2_a(ha))
+        return hs, (ha if need_actions else None), w
 
-    def forward(self, hs, ha, mask=None, positions=None, causal: bool = True):
-        hs, ha, _ = self._run(hs, ha, mask, positions, causal, False)
+    def forward(self, hs, ha, mask=None, positions=None, causal: bool = True, need_actions: bool = True):
+        """(H_bar^S, H_bar^A); with ``need_actions=False`` only H_bar^S is computed (H_bar^A is None)."""
+        hs, ha, _ = self._run(hs, ha, mask, positions, causal, False, need_actions)
         return hs, ha
 
     def attention_maps(self, hs, ha, mask=None, positions=None, causal: bool = True) -> torch.Tensor:
@@ -185,7 +201,7 @@ class CausalSelfAttentionBlock(nn.Module):
 
     def forward(self, x, mask=None, causal: bool = True):
         q, k, v = self.qkv(self.ln1(x)).chunk(3, dim=-1)
-        allowed = allowed_keys(x.shape[1], mask, causal) if mask is not None else None
+        allowed = causal_keys(x.shape[1], mask, causal) if mask is not None else None
         a, _ = multihead_attention(q, k, v, self.n_heads, allowed, causal and allowed is None,
                                    self.dropout if self.training else 0.0)
         x = x + self.drop(self.out(a))
