@@ -1,0 +1,60 @@
+"""Summarise every dataset whose behaviour policies exist (default sizes) into data/datasets.json,
+and print the README table.   python scripts/dataset_cards.py [--envs hopper walker2d halfcheetah]
+
+Generates (and caches) each dataset on first use: ~45 s per 200k transitions on this machine.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from cgm_lite import data  # noqa: E402
+from cgm_lite.utils import atomic_write_json  # noqa: E402
+
+# D4RL's sizes (reference.md §4: 1M steps per level, medium-expert = both). Their return statistics and
+# the medium-replay sizes are not in our reference material, so the table does not quote them.
+D4RL_SIZE = {"random": "1M", "medium": "1M", "expert": "1M", "medium-expert": "2M",
+             "medium-replay": "the replay buffer up to medium"}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--envs", nargs="+", default=list(data.ENVS))
+    args = ap.parse_args(argv)
+    out_path = ROOT / "data" / "datasets.json"
+    cards = json.loads(out_path.read_text()) if out_path.exists() else {}
+    for env in args.envs:
+        try:
+            table = data.levels(env)
+        except FileNotFoundError as e:
+            print(f"skip {env}: {e}")
+            continue
+        for level in data.LEVELS:
+            name = f"{env}-{level}"
+            t = time.time()
+            ds = data.load_dataset(name, progress=False)
+            s = ds.summary()
+            cards[name] = {k: s[k] for k in ("transitions", "episodes", "terminals", "timeouts", "return_mean",
+                                             "return_std", "normalized_mean", "normalized_std")} | {
+                "fingerprint": ds.meta["fingerprint"], "recipe": ds.meta["segments"],
+                "medium_in_band": table["medium_in_band"], "expert_reaches_aim": table["expert_reaches_aim"],
+                "seconds_to_load_or_generate": round(time.time() - t, 1)}
+            print(name, cards[name]["normalized_mean"], flush=True)
+    atomic_write_json(out_path, cards)
+    print("\n| dataset | transitions | episodes | normalised return of its episodes | D4RL's size |")
+    print("|---|---|---|---|---|")
+    for name, c in cards.items():
+        env, level = name.split("-", 1)
+        size = D4RL_SIZE[level]
+        print(f"| {name} | {c['transitions']:,} | {c['episodes']:,} | {c['normalized_mean']:.1f} +- "
+              f"{c['normalized_std']:.1f} | {size} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
