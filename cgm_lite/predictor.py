@@ -26,7 +26,7 @@ class Predictor(StateMLP):
 
 @dataclass(frozen=True)
 class PredictorConfig:
-    """Settings of :func:`fit_predictor`. The defaults are lesson-sized."""
+    """Settings of :func:`fit_predictor` (its keyword arguments)."""
     sigma2: float = 0.98
     steps: int = 2000
     batch_size: int = 256
@@ -37,7 +37,7 @@ class PredictorConfig:
     seed: int = 0
 
 
-LESSON = PredictorConfig()
+LESSON = PredictorConfig(steps=2000, batch_size=256, lr=1e-3, hidden=128)  # ~5-10 s on one core
 PAPER = PredictorConfig(steps=500_000, batch_size=512)  # ACT: MLP 3 x 256, Adam 3e-4, wd 5e-4, batch 512
 
 

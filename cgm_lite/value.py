@@ -229,11 +229,11 @@ def value_targets(rewards, next_values, terminals, gamma: float):
 
 @dataclass(frozen=True)
 class ValueConfig:
-    """Settings of :func:`fit_value`. The defaults are lesson-sized (seconds on a laptop CPU)."""
+    """Settings of :func:`fit_value` (its keyword arguments)."""
     sigma: float = 0.5
     gamma: float = 0.99
     tau: float = 5e-3
-    steps: int = 2000
+    steps: int = 3000
     batch_size: int = 256
     lr: float = 3e-4
     weight_decay: float = 0.0
@@ -243,10 +243,13 @@ class ValueConfig:
     seed: int = 0
 
 
-LESSON = ValueConfig()
 # ACT's settings (reference.md §2; batch 256 and weight decay 1e-4 are its critic's config). ACT trains
 # ~150k-200k steps (400k on hopper-medium-replay) with a 10k-step learning-rate warm-up, omitted here.
 PAPER = ValueConfig(steps=200_000, batch_size=256, weight_decay=1e-4)
+# Lesson size: ~10 s on one CPU core. With ACT's tau = 5e-3 the target lags ~1/tau = 200 updates behind
+# and a few thousand updates leave V far from converged, so the lesson uses a faster target (tau = 0.05),
+# lr 1e-3 and 128 units. On hopper-medium-replay (30k) this reaches corr ~0.9 with the Monte-Carlo returns.
+LESSON = ValueConfig(steps=3000, batch_size=256, lr=1e-3, tau=0.05, hidden=128)
 
 
 class ValueFit(NamedTuple):
@@ -256,11 +259,12 @@ class ValueFit(NamedTuple):
 
 
 def fit_value(dataset: OfflineDataset, sigma: float = 0.5, gamma: float = 0.99, tau: float = 5e-3,
-              steps: int = 2000, batch_size: int = 256, seed: int = 0, lr: float = 3e-4,
+              steps: int = 3000, batch_size: int = 256, seed: int = 0, lr: float = 3e-4,
               weight_decay: float = 0.0, hidden: int = 256, n_layers: int = 3,
               reward_scale: float | str = "act", progress: bool = True) -> ValueFit:
     """Fit V_psi by expectile regression on uniformly sampled transitions (Eq. 4) with a Polyak
-    target network (Eq. 5). ``fit_value(ds, **asdict(PAPER))`` gives ACT's settings.
+    target network (Eq. 5). The defaults are ACT's per-update settings with a lesson-sized budget;
+    ``fit_value(ds, **asdict(PAPER))`` is ACT's full run, ``**asdict(LESSON)`` a fast-converging one.
 
     reward_scale: "act" (1000 / return spread, see :func:`act_reward_scale`) or a positive number.
     Deterministic for a seed (torch.manual_seed for the weights, a numpy Generator for the batches).
