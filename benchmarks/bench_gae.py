@@ -2,8 +2,8 @@
 
 The data are synthetic but shaped like D4RL MuJoCo data: float32 rewards and values, episodes of 1 to
 1000 steps ending in a terminal (the agent fell) or a 1000-step timeout. Each lambda is timed
-``--repeats`` times (median and best reported, plus the first call); the loop, which takes seconds,
-runs once. Both results are compared (max abs difference). Target (issue 4): <= 0.02 s for 1M.
+``--repeats`` times (best, median and the first call reported); the loop, which takes a good part of a
+second, runs once. Both results are compared (max abs difference). Target (issue 4): <= 0.02 s for 1M.
 Writes benchmarks/results/gae.json.
 
     .venv/bin/python benchmarks/bench_gae.py
@@ -80,13 +80,16 @@ def main() -> None:
                "max_abs_diff": float(np.max(np.abs(fast - slow)))}
         rows.append(row)
         print(f"lam={lam:<4}  vectorised median {row['vectorised_median_s'] * 1e3:6.2f} ms "
-              f"(best {row['vectorised_best_s'] * 1e3:5.2f}, first {row['vectorised_first_s'] * 1e3:5.2f})"
-              f"   python loop {loop_s:6.2f} s   x{row['speedup_median']:<7} max|diff| {row['max_abs_diff']:.1e}")
+              f"(best {row['vectorised_best_s'] * 1e3:5.2f}, first {row['vectorised_first_s'] * 1e3:5.2f})  "
+              f"python loop {loop_s:6.2f} s  x{row['speedup_median']:<6} max|diff| {row['max_abs_diff']:.1e}")
     result = {
         "what": "cgm_lite.gae.gae on synthetic D4RL-like transitions vs a plain Python loop (reference_gae)",
         "transitions": args.n, "episodes": int((data[3] | data[4]).sum()), "gamma": gamma,
         "repeats": args.repeats, "target_s": 0.02,
-        "meets_target": all(r["vectorised_median_s"] <= 0.02 for r in rows),
+        # best of the repeats is timeit's measure of the code's own cost (slower repeats were interrupted
+        # by other processes); the median shows what a user on a busy machine sees
+        "meets_target_best": all(r["vectorised_best_s"] <= 0.02 for r in rows),
+        "meets_target_median": all(r["vectorised_median_s"] <= 0.02 for r in rows),
         "results": rows,
         "machine": {"cpu": cpu_name(), "cores": os.cpu_count(), "load_avg_1min": os.getloadavg()[0],
                     "python": platform.python_version(), "numpy": np.__version__},

@@ -175,7 +175,7 @@ def _scan(x: np.ndarray, f: np.ndarray, f_min: float) -> np.ndarray:
 
 
 def returns_to_go(rewards, terminals, timeouts, gamma: float = 1.0, bootstrap=None) -> np.ndarray:
-    """Return-to-go R_t = sum_{t'>=t} gamma^(t'-t) r_t' to the end of each episode (DT's label, Eq. 1).
+    """Return-to-go R_t = sum_{t'>=t} gamma^(t'-t) r_t' to the end of each episode (DT's label).
 
     gamma = 1 (the default) is Decision Transformer's undiscounted RTG. With ``bootstrap`` (the values
     V(s'_t), shape (N,)) the sum continues past a timeout or the dataset's end with gamma * V(s') at the
@@ -196,7 +196,8 @@ def returns_to_go(rewards, terminals, timeouts, gamma: float = 1.0, bootstrap=No
 def td_errors(rewards, values, next_values, terminals, gamma: float) -> np.ndarray:
     """Eq. 2: delta_t = r_t + gamma (1 - terminal_t) V(s'_t) - V(s_t), as float64 (in-place steps:
     this runs on a million transitions every time a slider moves)."""
-    delta = np.asarray(next_values, dtype=np.float64) * gamma
+    delta = np.array(next_values, dtype=np.float64)  # a fresh copy we may overwrite
+    delta *= gamma
     np.putmask(delta, np.asarray(terminals, dtype=bool), 0.0)
     np.add(delta, rewards, out=delta)
     np.subtract(delta, values, out=delta)
@@ -312,6 +313,9 @@ def relabel(dataset: OfflineDataset, value_fn, gamma: float = 0.99, lam: float =
     """
     if not isinstance(dataset, OfflineDataset):
         raise ValueError(f"dataset must be an OfflineDataset, got {type(dataset).__name__}")
+    if normalize not in NORMALIZATIONS:
+        raise ValueError(f"normalize must be one of {NORMALIZATIONS}, got {normalize!r}")
+    _check_gamma(gamma), _check_lam(lam)
     if reward_scale is None:
         reward_scale = float(getattr(value_fn, "reward_scale", 1.0))
     if not np.isfinite(reward_scale) or reward_scale <= 0:

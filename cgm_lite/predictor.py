@@ -86,11 +86,6 @@ def fit_predictor(dataset_ae: AEDataset, sigma2: float = 0.98, steps: int = 2000
     return PredictorFit(model.eval(), losses)
 
 
-def fit_predictor_config(dataset_ae: AEDataset, config: PredictorConfig = LESSON, progress: bool = True):
-    """:func:`fit_predictor` with the settings of a :class:`PredictorConfig` (LESSON or PAPER)."""
-    return fit_predictor(dataset_ae, progress=progress, **asdict(config))
-
-
 def quantile_bins(keys, n_bins: int) -> np.ndarray:
     """Bin index 0..n_bins-1 of each key, with (about) equally many keys per bin."""
     keys = np.asarray(keys, dtype=np.float64)

@@ -1,8 +1,8 @@
 """Value fitting by expectile regression with a Polyak target network (paper Eq. 4-5).
 
-    L_sigma(u) = |sigma - 1(u < 0)| u^2                                    (the expectile loss)
-    u = r + gamma (1 - terminal) V_target(s') - V_psi(s)                    (Eq. 4; no bootstrap at a terminal)
-    psi_target <- (1 - tau) psi_target + tau psi                            (Eq. 5, Polyak averaging)
+    L_sigma(u) = |sigma - 1(u < 0)| u^2                     (the expectile loss)
+    u = r + gamma (1 - terminal) V_target(s') - V_psi(s)     (Eq. 4; no bootstrap at a terminal)
+    psi_target <- (1 - tau) psi_target + tau psi             (Eq. 5, Polyak averaging)
 
 sigma = 0.5 fits the mean of the target (the behaviour policy's value); sigma -> 1 fits its maximum over
 the actions seen in the data, which is what lets advantages "stitch" good pieces of different trajectories.
@@ -306,11 +306,6 @@ def fit_value(dataset: OfflineDataset, sigma: float = 0.5, gamma: float = 0.99, 
         if progress and step % 200 == 0:
             bar.set_postfix(loss=f"{losses[step]:.4g}")
     return ValueFit(model.eval(), target.eval(), losses)
-
-
-def fit_value_config(dataset: OfflineDataset, config: ValueConfig = LESSON, progress: bool = True):
-    """:func:`fit_value` with the settings of a :class:`ValueConfig` (LESSON or PAPER)."""
-    return fit_value(dataset, progress=progress, **asdict(config))
 
 
 # ----------------------------------------------------------------------------- the exact tabular answer
