@@ -11,8 +11,8 @@ import numpy as np
 
 from cgm_lite.dataset import OfflineDataset
 from cgm_lite.gae import gae, predict_values
-from cgm_lite.predictor import binned_expectile, quantile_bins
-from cgm_lite.value import check_sigma, expectile, expectile_loss
+from cgm_lite.predictor import quantile_bins
+from cgm_lite.value import check_sigma, expectile, expectile_loss, grouped_expectile
 
 # ----------------------------------------------------------------------------- lambda
 
@@ -75,26 +75,31 @@ def expectile_view(samples, sigma: float, u_max: float = 2.0) -> dict:
     sigma = check_sigma(sigma)
     x = np.asarray(samples, dtype=np.float64).reshape(-1)
     u = np.linspace(-u_max, u_max, 201)
-    return {"sigma": sigma, "u": u, "loss": expectile_loss(u, sigma), "expectile": expectile(x, sigma),
-            "mean": float(x.mean()), "max": float(x.max()), "above": float(np.mean(x > expectile(x, sigma)))}
+    e = expectile(x, sigma)
+    return {"sigma": sigma, "u": u, "loss": expectile_loss(u, sigma), "expectile": e,
+            "mean": float(x.mean()), "max": float(x.max()), "above": float(np.mean(x > e))}
 
 
 # ----------------------------------------------------------------------------- sigma2
 
 
 def sigma2_view(keys, advantages, sigma2: float, n_bins: int = 40) -> dict:
-    """Eq. 7 solved exactly on ``n_bins`` bins of a state feature ``keys``: c(bin) for sigma2, beside the
-    mean (sigma2 = 0.5) and the in-bin maximum; ``above`` = share of labels above their bin's c."""
-    centres, c, at = binned_expectile(keys, advantages, sigma2, n_bins)
-    adv = np.asarray(advantages, np.float64)
+    """Eq. 7 solved exactly on ``n_bins`` bins of a state feature ``keys`` (see
+    :func:`cgm_lite.predictor.binned_expectile`): c(bin) for sigma2, beside the mean (sigma2 = 0.5) and
+    the in-bin maximum; ``above`` = share of labels above their bin's c."""
+    keys, adv = np.asarray(keys, np.float64), np.asarray(advantages, np.float64)
+    if keys.shape != adv.shape or keys.ndim != 1:
+        raise ValueError(f"keys and advantages must be 1-D of equal length, got {keys.shape}, {adv.shape}")
     bins = quantile_bins(keys, n_bins)
+    c = grouped_expectile(bins, adv, check_sigma(sigma2, "sigma2"))
     count = np.bincount(bins, minlength=len(c))
     with np.errstate(invalid="ignore", divide="ignore"):
+        centres = np.bincount(bins, weights=keys, minlength=len(c)) / count
         mean = np.bincount(bins, weights=adv, minlength=len(c)) / count
     top = np.full(len(c), -np.inf)
     np.maximum.at(top, bins, adv)
     return {"sigma2": float(sigma2), "centres": centres, "c": c, "mean": mean, "max": top,
-            "above": float(np.mean(adv > at))}
+            "above": float(np.mean(adv > c[bins]))}
 
 
 # ----------------------------------------------------------------------------- the widgets

@@ -231,3 +231,9 @@ def test_polyak_steps_checker():
     E.check_polyak_steps(460)
     with pytest.raises(AssertionError, match="not quite"):
         E.check_polyak_steps(200)
+
+
+def test_fit_value_progress_bar_runs(capsys):
+    fit = V.fit_value(one_step_dataset(np.arange(8.0)), 0.5, **SMALL | dict(steps=3, progress=True))
+    assert len(fit.losses) == 3
+    assert "fit V" in capsys.readouterr().err  # tqdm writes to stderr

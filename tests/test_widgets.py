@@ -97,3 +97,10 @@ def test_widgets_build_and_redraw_without_a_browser():
     assert len(s2.draw(0.9).axes) == 1
     s2.sliders["sigma2"].value = 0.6
     assert s2.draws == 1
+
+
+def test_sigma2_view_bad_input():
+    with pytest.raises(ValueError, match="equal length"):
+        W.sigma2_view(np.zeros(5), np.zeros(4), 0.9)
+    with pytest.raises(ValueError, match="sigma2"):
+        W.sigma2_view(np.zeros(5), np.zeros(5), 0.3 - 0.4)
