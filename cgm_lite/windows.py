@@ -40,18 +40,11 @@ class WindowBatch:
 def returns_to_go(dataset: OfflineDataset, gamma: float = 1.0) -> np.ndarray:
     """R_t = sum_{t' >= t} gamma^(t'-t) r_t' to the end of each episode, shape (N,) float32.
 
-    gamma = 1 is DT's undiscounted return-to-go.
+    gamma = 1 is DT's undiscounted return-to-go. (A dataset-level wrapper of
+    :func:`cgm_lite.gae.returns_to_go`, which does the vectorised sum.)
     """
-    if not 0.0 <= gamma <= 1.0:
-        raise ValueError(f"gamma must be in [0, 1], got {gamma}")
-    r = dataset.rewards.astype(np.float64)
-    out = np.zeros(len(r))
-    for sl in dataset.episode_slices():
-        acc = 0.0
-        for i in range(sl.stop - 1, sl.start - 1, -1):
-            acc = r[i] + gamma * acc
-            out[i] = acc
-    return out.astype(np.float32)
+    from cgm_lite.gae import returns_to_go as _rtg
+    return _rtg(dataset.rewards, dataset.terminals, dataset.timeouts, gamma=gamma).astype(np.float32)
 
 
 def episode_starts(dataset: OfflineDataset) -> np.ndarray:
