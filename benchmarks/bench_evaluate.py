@@ -23,9 +23,11 @@ def main(argv=None) -> int:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=100)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "evaluate.json")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (1: the other core may be busy)")
     args = ap.parse_args(argv)
     import numpy as np
     import torch
+    torch.set_num_threads(args.threads)
     from cgm_lite.pipeline import load_agent
     from cgm_lite.rollout import evaluate
     from cgm_lite.utils import atomic_write_json
