@@ -18,6 +18,8 @@ content of padding slots never reaches a real token.
 """
 from __future__ import annotations
 
+import functools
+
 import torch
 import torch.nn as nn
 import torch.nn.functional as F
@@ -37,18 +39,24 @@ def causal_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | No
     return F.conv1d(xt, weight, bias, groups=groups).transpose(1, 2)
 
 
+@functools.lru_cache(maxsize=32)
+def _shift_basis(L: int, K: int, device: str) -> torch.Tensor:
+    """(L, K*K) 0/1 matrices, flattened: basis[j] has ones where output i reads input i - (L-1-j)."""
+    t = torch.arange(K, device=device)
+    lag = t[:, None] - t[None, :]                                          # i - j
+    return (lag[None] == (L - 1 - torch.arange(L, device=device))[:, None, None]).flatten(1).float()
+
+
 def causal_conv_matrix(weight: torch.Tensor, K: int) -> torch.Tensor:
     """The depthwise causal convolution over K steps as one matrix per channel, (C, K, K).
 
     ``weight`` (C, 1, L) as in a depthwise ``nn.Conv1d``. Entry [c, i, j] = w_c[L-1-(i-j)] when
     0 <= i-j < L, else 0: lower triangular (causal) and banded (L taps). Notebook 04 draws it.
+    Built as w @ (fixed 0/1 shift matrices), so its gradient is one small matmul too.
     """
     C, _, L = weight.shape
-    t = torch.arange(K, device=weight.device)
-    lag = t[:, None] - t[None, :]                                   # i - j
-    tap = torch.where((lag >= 0) & (lag < L), L - 1 - lag, torch.full_like(lag, L))
-    w = torch.cat([weight[:, 0, :], weight.new_zeros(C, 1)], dim=1)  # tap L = the zero entry
-    return w[:, tap]
+    basis = _shift_basis(L, K, str(weight.device)).to(weight.dtype)
+    return (weight[:, 0, :] @ basis).view(C, K, K)
 
 
 def depthwise_causal_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None):
