@@ -1,0 +1,52 @@
+"""Print the README's tables (behaviour policies and shipped checkpoints) from the committed cards.
+
+    python scripts/readme_tables.py
+"""
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def policy_table() -> str:
+    rows = ["| env | level | snapshot (SAC env steps) | return (10 stochastic episodes) | normalised | aim |",
+            "|---|---|---|---|---|---|"]
+    for folder in sorted((ROOT / "data" / "policies").iterdir()):
+        lv = folder / "levels.json"
+        if not lv.exists():
+            rows.append(f"| {folder.name} | — | training in progress (no level chosen yet) | | | |")
+            continue
+        t = json.loads(lv.read_text())
+        for level in ("random", "medium", "expert"):
+            c = t["cards"][level]
+            aim = {"random": "—",
+                   "medium": f"band {t['medium_band'][0]}-{t['medium_band'][1]}: "
+                             f"{'inside' if t['medium_in_band'] else 'NOT reached'}",
+                   "expert": f">= {t['expert_aim']}: {'reached' if t['expert_reaches_aim'] else 'NOT reached'}"}
+            rows.append(f"| {folder.name} | {level} | {c['env_steps']:,} | {c['return_mean']:.0f} +- "
+                        f"{c['return_std']:.0f} | {c['normalized_score']:.1f} | {aim[level]} |")
+    return "\n".join(rows)
+
+
+def checkpoint_table() -> str:
+    rows = ["| algo | updates | final loss | normalised score (mean +- std, 10 episodes) | return | episode length |",
+            "|---|---|---|---|---|---|"]
+    for ds in sorted((ROOT / "data" / "checkpoints").iterdir()):
+        for algo in ("cgm", "cgm-noae", "dt", "bc"):
+            p = ds / algo / "card.json"
+            if not p.exists():
+                continue
+            c = json.loads(p.read_text())
+            e = c["evaluation"]
+            rows.append(f"| {algo} ({ds.name}) | {c['updates']:,} | {c['final_loss_mean_last_100']:.3f} | "
+                        f"{e['normalized_mean']:.1f} +- {e['normalized_std']:.1f} | {e['return_mean']:.0f} | "
+                        f"{e['length_mean']:.0f} |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(policy_table(), checkpoint_table(), sep="\n\n")
+    sys.exit(0)
