@@ -116,6 +116,8 @@ def main(argv=None):
             ratios[f"{size}/{dtype}"] = round(ms["CGM"] / ms["DT"], 3)
     print("CGM / DT:", ratios)
     result = {"what": "ms per training update (median), batch of windows, AdamW + clip 0.25",
+              "method": "the three models of a (size, dtype) take turns every round, in rotating order, so "
+                        "background load on this shared machine hits them alike; ratio = median / median",
               "batch_size": args.batch, "context": 20, "obs_dim": 11, "act_dim": 3,
               "warmup": args.warmup, "updates": args.updates, "torch_threads": torch.get_num_threads(),
               "machine": {"platform": platform.platform(), "processor": _cpu_name(),
