@@ -90,16 +90,16 @@ def test_bc_shapes_loss_and_bad_input():
 
 def test_training_step_lowers_the_loss():
     """A few Adam steps on one fixed batch reduce Eq. 16 for both sequence baselines and BC."""
-    x = inputs(B=8)
+    x = inputs(B=4)
     batch = WindowBatch(states=x["states"], actions=torch.tanh(x["actions"]), cond=x["cond"],
-                        mask=torch.ones(8, K, dtype=torch.bool), timesteps=x["timesteps"],
-                        index=torch.zeros(8, K, dtype=torch.long))
+                        mask=torch.ones(4, K, dtype=torch.bool), timesteps=x["timesteps"],
+                        index=torch.zeros(4, K, dtype=torch.long))
     for cls in (DecisionTransformer, BCPolicy):
         torch.manual_seed(3)
         model = cls(cfg(dropout=0.0))
         opt = torch.optim.Adam(model.parameters(), lr=3e-3)
         first = model.loss(batch).item()
-        for _ in range(30):
+        for _ in range(15):
             opt.zero_grad()
             model.loss(batch).backward()
             opt.step()

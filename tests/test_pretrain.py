@@ -96,18 +96,18 @@ def test_mask_count_schedule():
 
 
 def test_total_is_the_mean_and_pretraining_lowers_it():
-    model, heads, batch = setup(seed=1, B=8)
+    model, heads, batch = setup(seed=1, B=4)
     g = lambda: torch.Generator().manual_seed(0)  # noqa: E731
     out = pretrain_losses(model, heads, batch, k=2, generator=g())
     parts = [out[k] for k in ("forward_dynamics", "inverse_dynamics", "masked_hindsight")]
     assert out["total"].item() == pytest.approx(sum(p.item() for p in parts) / 3)
     opt = torch.optim.Adam(encoder_parameters(model) + list(heads.parameters()), lr=3e-3)
     first = out["total"].item()
-    for _ in range(40):
+    for _ in range(20):
         opt.zero_grad()
         pretrain_losses(model, heads, batch, k=2, generator=g())["total"].backward()
         opt.step()
-    assert pretrain_losses(model, heads, batch, k=2, generator=g())["total"].item() < 0.7 * first
+    assert pretrain_losses(model, heads, batch, k=2, generator=g())["total"].item() < 0.5 * first
 
 
 def test_encoder_parameters_and_coverage():
