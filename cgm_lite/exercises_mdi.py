@@ -32,13 +32,15 @@ def measured_receptive_field(window: int, n_blocks: int, dim: int = 16, seed: in
 
 
 def check_receptive_field(fn) -> None:
-    """Exercise 04: ``fn(window, n_blocks)`` -> steps seen by n stacked ConvFormer blocks (current included)."""
+    """Exercise 04: ``fn(window, n_blocks)`` -> steps seen by n stacked ConvFormer blocks.
+
+    The current step counts as one of them."""
     for window, n in [(2, 1), (3, 2), (6, 1), (4, 3), (6, 2)]:
         expected = measured_receptive_field(window, n)
         got = fn(window, n)
         if got != expected:
-            raise AssertionError(f"for window {window} and {n} block(s) the blocks see {expected} steps, your "
-                                 f"function says {got}. Hint: each block holds TWO causal convolutions.")
+            raise AssertionError(f"for window {window} and {n} block(s) the blocks see {expected} steps, "
+                                 f"your function says {got}. Hint: each block holds TWO causal convolutions.")
     print("Correct: every causal convolution adds window - 1 steps of past, and each block has two.")
 
 
@@ -65,7 +67,9 @@ def measured_dual_dependencies(n: int, dim: int = 8, seed: int = 0) -> tuple[np.
 
 
 def check_dual_rule(fn) -> None:
-    """Exercise 05: ``fn(n)`` -> (state_allowed, action_allowed), bool (n, 2n) over keys s1, a1, ..., sn, an."""
+    """Exercise 05: ``fn(n)`` -> (state_allowed, action_allowed), bool (n, 2n).
+
+    Columns are the keys s1, a1, ..., sn, an; row t is query t."""
     for n in (1, 3, 5):
         want_s, want_a = measured_dual_dependencies(n)
         got = fn(n)
@@ -95,7 +99,8 @@ def check_action_loss(fn) -> None:
         got = float(fn(pred, target, mask))
         if not np.isclose(got, expected, rtol=1e-5):
             raise AssertionError(f"for shapes ({B}, {K}, {A}) the loss is {expected:.5f}, yours {got:.5f}. "
-                                 "Average the squared error over action dimensions, then over real tokens only.")
+                                 "Average the squared error over action dimensions, then over real tokens "
+                                 "only.")
     print("Correct: padded tokens carry no action, so they must not enter the mean.")
 
 

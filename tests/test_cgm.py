@@ -25,7 +25,8 @@ def small(**kw):
 
 def inputs(B=2, seed=0):
     g = torch.Generator().manual_seed(seed)
-    return dict(states=torch.randn(B, K, OBS, generator=g), actions=torch.rand(B, K, ACT, generator=g) * 2 - 1,
+    return dict(states=torch.randn(B, K, OBS, generator=g),
+                actions=torch.rand(B, K, ACT, generator=g) * 2 - 1,
                 cond=torch.randn(B, K, generator=g), mask=None, timesteps=torch.arange(K).repeat(B, 1) + 3)
 
 
@@ -77,7 +78,8 @@ def test_every_variant_runs_forward_and_backward_with_padding(ablation):
     assert torch.isfinite(loss)
     no_grad = {n for n, p in model.named_parameters() if p.grad is None}
     # only what serves H_bar^A alone may stay untouched by the action loss (pre-training trains it)
-    action_only = ("mask_token", "ln_a.", "inter.1.q_a.", "inter.1.out_a.", "inter.1.ln2_a.", "inter.1.ffn_a.")
+    action_only = ("mask_token", "ln_a.", "inter.1.q_a.", "inter.1.out_a.", "inter.1.ln2_a.",
+                   "inter.1.ffn_a.")
     if ablation == "e":
         action_only += ("embed_a.", "intra_a.")
     assert all(n.startswith(action_only) for n in no_grad), sorted(no_grad)

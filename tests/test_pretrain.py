@@ -68,7 +68,8 @@ def test_masked_hindsight_sees_the_future_but_not_the_masked_actions():
     model, _, batch = setup()
     model.eval()
     hide = random_action_mask(batch.mask, 2, torch.Generator().manual_seed(0))
-    run = lambda s, a: model.encode(s, a, batch.mask, batch.timesteps, hide_actions=hide, causal=False)[1]  # noqa
+    def run(s, a):
+        return model.encode(s, a, batch.mask, batch.timesteps, hide_actions=hide, causal=False)[1]
     base = run(batch.states, batch.actions)
     a2 = batch.actions.clone()
     a2[hide] += 1.0
