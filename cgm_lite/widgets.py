@@ -11,8 +11,8 @@ import numpy as np
 
 from cgm_lite.dataset import OfflineDataset
 from cgm_lite.gae import gae, predict_values
-from cgm_lite.predictor import quantile_bins
-from cgm_lite.value import check_sigma, expectile, expectile_loss, grouped_expectile
+from cgm_lite.predictor import binned_expectile, quantile_bins
+from cgm_lite.value import check_sigma, expectile, expectile_loss
 
 # ----------------------------------------------------------------------------- lambda
 
@@ -87,19 +87,15 @@ def sigma2_view(keys, advantages, sigma2: float, n_bins: int = 40) -> dict:
     """Eq. 7 solved exactly on ``n_bins`` bins of a state feature ``keys`` (see
     :func:`cgm_lite.predictor.binned_expectile`): c(bin) for sigma2, beside the mean (sigma2 = 0.5) and
     the in-bin maximum; ``above`` = share of labels above their bin's c."""
-    keys, adv = np.asarray(keys, np.float64), np.asarray(advantages, np.float64)
-    if keys.shape != adv.shape or keys.ndim != 1:
-        raise ValueError(f"keys and advantages must be 1-D of equal length, got {keys.shape}, {adv.shape}")
-    bins = quantile_bins(keys, n_bins)
-    c = grouped_expectile(bins, adv, check_sigma(sigma2, "sigma2"))
-    count = np.bincount(bins, minlength=len(c))
+    centres, c, c_at = binned_expectile(keys, advantages, sigma2, n_bins)
+    adv = np.asarray(advantages, np.float64)
+    bins = quantile_bins(np.asarray(keys, np.float64), n_bins)
     with np.errstate(invalid="ignore", divide="ignore"):
-        centres = np.bincount(bins, weights=keys, minlength=len(c)) / count
-        mean = np.bincount(bins, weights=adv, minlength=len(c)) / count
+        mean = np.bincount(bins, weights=adv, minlength=len(c)) / np.bincount(bins, minlength=len(c))
     top = np.full(len(c), -np.inf)
     np.maximum.at(top, bins, adv)
     return {"sigma2": float(sigma2), "centres": centres, "c": c, "mean": mean, "max": top,
-            "above": float(np.mean(adv > c[bins]))}
+            "above": float(np.mean(adv > c_at))}
 
 
 # ----------------------------------------------------------------------------- the widgets

@@ -9,12 +9,7 @@ from cgm_lite.windows import WindowBatch
 OBS, ACT, K = 4, 2, 6
 
 
-@pytest.fixture(autouse=True)
-def float64():
-    old = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    yield
-    torch.set_default_dtype(old)
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 def cfg(**kw):

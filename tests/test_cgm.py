@@ -10,12 +10,7 @@ OBS, ACT, K = 5, 2, 8
 VARIANTS = [None, "a", "b", "c", "d", "e", "f"]
 
 
-@pytest.fixture(autouse=True)
-def float64():
-    old = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    yield
-    torch.set_default_dtype(old)
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 def small(**kw):

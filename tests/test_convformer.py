@@ -6,14 +6,7 @@ from cgm_lite.convformer import (ConvBlock, ConvFormerBlock, ConvModule, FeedFor
                                  causal_conv_matrix, depthwise_causal_conv, receptive_field)
 
 
-
-@pytest.fixture(autouse=True)
-def float64():
-    """Exact comparisons: every test of this file runs with float64 as torch's default dtype."""
-    old = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    yield
-    torch.set_default_dtype(old)
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 def influence(f, x, t, *args):

@@ -6,12 +6,7 @@ from cgm_lite.decoder import AdvantageDecoder
 from cgm_lite.dual_attention import sinusoidal_positions
 
 
-@pytest.fixture(autouse=True)
-def float64():
-    old = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    yield
-    torch.set_default_dtype(old)
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 @pytest.mark.parametrize("head", ["mlp", "transformer"])

@@ -9,12 +9,7 @@ from cgm_lite.dual_attention import (CausalSelfAttentionBlock, DualTransformerBl
                                      multihead_attention, sinusoidal_positions)
 
 
-@pytest.fixture(autouse=True)
-def float64():
-    old = torch.get_default_dtype()
-    torch.set_default_dtype(torch.float64)
-    yield
-    torch.set_default_dtype(old)
+pytestmark = pytest.mark.usefixtures("float64")
 
 
 def test_sinusoid_known_values():

@@ -9,12 +9,7 @@ from cgm_lite.gae import AEDataset, relabel
 from cgm_lite.value import ObsNormalizer, expectile
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def two_state_ae(n=800, seed=0):

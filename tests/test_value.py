@@ -7,13 +7,7 @@ from cgm_lite import value as V
 from cgm_lite.dataset import OfflineDataset
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Small networks: one thread is faster than two (and the machine has one free core)."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def one_step_dataset(rewards, obs=None, seed=0):
