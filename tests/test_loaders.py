@@ -71,24 +71,34 @@ def test_d4rl_not_hdf5(tmp_path):
 
 
 def test_minari_dataset_roundtrip(tmp_path, monkeypatch):
+    """A real Minari dataset, written by minari itself (from episode buffers: no jax needed)."""
     import gymnasium as gym
     import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
     monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
-    env = minari.DataCollector(gym.make("Hopper-v5", max_episode_steps=30))
+    env = gym.make("Hopper-v5", max_episode_steps=30)
     rng = np.random.default_rng(0)
+    episodes = []
     for ep in range(3):
-        env.reset(seed=ep)
+        obs = [env.reset(seed=ep)[0]]
+        acts, rews, terms, truncs = [], [], [], []
         done = False
         while not done:
-            _, _, term, trunc, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+            a = rng.uniform(-1, 1, 3).astype(np.float32)
+            o, r, term, trunc, _ = env.step(a)
+            obs.append(o), acts.append(a), rews.append(r), terms.append(term), truncs.append(trunc)
             done = term or trunc
-    mds = env.create_dataset(dataset_id="test/hopper/tiny-v0", algorithm_name="random",
-                             author="cgm_lite tests", author_email="none@example.org", code_permalink="-")
-    expected = sum(ep.actions.shape[0] for ep in mds.iterate_episodes())
+        episodes.append(EpisodeBuffer(id=ep, observations=np.array(obs), actions=np.array(acts),
+                                      rewards=rews, terminations=terms, truncations=truncs, infos={}))
+    minari.create_dataset_from_buffers("test/hopper/tiny-v0", episodes, env=env, algorithm_name="random",
+                                       author="cgm_lite tests", author_email="none@example.org",
+                                       code_permalink="-", description="test data")
+    expected = sum(len(e.rewards) for e in episodes)
     for source in ("test/hopper/tiny-v0", tmp_path / "test" / "hopper" / "tiny-v0"):
         ds = load_minari(source)
         assert len(ds) == expected and ds.obs_dim == 11 and ds.env_id == "Hopper-v5"
-        assert ds.episode_returns().shape == (3,)
+        assert ds.episode_returns() == pytest.approx([sum(e.rewards) for e in episodes])
         assert (ds.terminals | ds.timeouts).sum() == 3
+        np.testing.assert_allclose(ds.next_observations[0], episodes[0].observations[1], rtol=1e-6)
     with pytest.raises(ValueError, match="cannot open Minari dataset"):
         load_minari("test/hopper/none-v0")
