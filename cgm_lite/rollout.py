@@ -60,7 +60,7 @@ class EvalResult:
                 "normalized_std": float(self.normalized.std()), "length_mean": float(self.lengths.mean())}
 
 
-@torch.no_grad()
+@torch.inference_mode()
 def act(agent: Agent, states, actions, conds, t: int) -> np.ndarray:
     """a_t for a batch of E episodes that are all at step t, from their histories (E, >=t+1, ...)."""
     if agent.algo == "bc":
