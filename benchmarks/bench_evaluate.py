@@ -7,8 +7,6 @@ Target (rollout issue): batched >= 4x faster than sequential for 10 episodes.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -30,7 +28,7 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     from cgm_lite.pipeline import load_agent
     from cgm_lite.rollout import evaluate
-    from cgm_lite.utils import atomic_write_json
+    from cgm_lite.utils import write_result
     agent = load_agent(args.checkpoint)
     evaluate(agent, episodes=1, seed=0, max_steps=20)  # warm-up (imports, first env)
     t = time.perf_counter()
@@ -43,12 +41,8 @@ def main(argv=None) -> int:
            "algo": agent.algo, "episodes": args.episodes, "seed": args.seed,
            "env_steps": int(b.lengths.sum()), "batched_s": round(tb, 2), "sequential_s": round(ts, 2),
            "speedup": round(ts / tb, 2), "same_returns": bool(np.allclose(b.returns, s.returns, rtol=1e-4)),
-           "return_mean": round(float(b.returns.mean()), 1), "torch_threads": torch.get_num_threads(),
-           "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU only",
-           "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
-           "command": "python " + " ".join(sys.argv)}
-    atomic_write_json(args.out, out)
-    print(out)
+           "return_mean": round(float(b.returns.mean()), 1)}
+    write_result(args.out, out)
     return 0
 
 

@@ -5,8 +5,6 @@
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -20,22 +18,16 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=200_000)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "generation.json")
     args = ap.parse_args(argv)
-    import torch
     from cgm_lite.data import generate
-    from cgm_lite.utils import atomic_write_json
+    from cgm_lite.utils import write_result
     t = time.perf_counter()
     ds = generate(args.name, size=args.size, progress=False)
     sec = time.perf_counter() - t
-    load = os.getloadavg()
     out = {"benchmark": "dataset generation (cgm_lite.data.generate, 8 envs in lockstep, numpy policy)",
            "dataset": args.name, "transitions": len(ds), "episodes": ds.summary()["episodes"],
            "seconds": round(sec, 2), "transitions_per_s": round(len(ds) / sec, 1),
-           "seconds_per_200k": round(sec * 200_000 / len(ds), 2),
-           "machine": f"{platform.machine()}, {os.cpu_count()} cores, {platform.python_version()}",
-           "load_average_at_end": [round(x, 2) for x in load], "torch_threads": torch.get_num_threads(),
-           "command": "python " + " ".join(sys.argv)}
-    atomic_write_json(args.out, out)
-    print(out)
+           "seconds_per_200k": round(sec * 200_000 / len(ds), 2)}
+    write_result(args.out, out)
     return 0
 
 

@@ -44,3 +44,19 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
 def atomic_write_json(path: str | Path, obj) -> None:
     """Atomically write ``obj`` as indented JSON (keys in insertion order, trailing newline)."""
     atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode())
+
+
+def write_result(path: str | Path, result: dict) -> dict:
+    """Add where and how a benchmark ran (machine, load, torch threads, command) and write it atomically."""
+    import os
+    import platform
+    import sys
+    import torch
+    result = dict(result) | {
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU only, Python {platform.python_version()}",
+        "torch_threads": torch.get_num_threads(),
+        "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
+        "command": "python " + " ".join(sys.argv)}
+    atomic_write_json(path, result)
+    print(result)
+    return result

@@ -28,3 +28,10 @@ def test_set_seed_repeats_numbers():
     a = (np.random.rand(), torch.rand(1).item())
     utils.set_seed(3)
     assert a == (np.random.rand(), torch.rand(1).item())
+
+
+def test_write_result_records_how_it_ran(tmp_path):
+    out = utils.write_result(tmp_path / "r.json", {"speed": 1.5})
+    saved = json.loads((tmp_path / "r.json").read_text())
+    assert saved == out and saved["speed"] == 1.5
+    assert {"machine", "torch_threads", "load_average_at_end", "command"} <= set(saved)
