@@ -9,8 +9,9 @@ PYTEST_ARGS ?= -n 2 --dist loadfile
 setup:
 	@bash scripts/bootstrap.sh
 
+# Bound to 127.0.0.1 only; --allow-root only when run as root (containers, CI-like machines)
 lab: setup
-	$(VENV)/bin/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.root_dir=notebooks
+	$(VENV)/bin/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 test: setup
 	$(PY) -m pytest tests notebooks --nbval --nbval-current-env --nbval-sanitize-with nbval_sanitize.cfg --nbval-cell-timeout=600 $(PYTEST_ARGS)
