@@ -1,6 +1,7 @@
 """``python -m cgm_lite train | evaluate | pipeline`` (see README for examples)."""
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -71,6 +72,5 @@ def _evaluate(args):
 
 def _pipeline(args):
     ckpt = _train(args)
-    ns = type("Args", (), {"checkpoint": ckpt, "episodes": args.episodes, "seed": 100, "sequential": False,
-                           "json": Path(ckpt).parent / "evaluation.json"})
-    return _evaluate(ns)
+    return _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=100, sequential=False,
+                                        json=Path(ckpt).parent / "evaluation.json"))
