@@ -45,6 +45,9 @@ def main(argv=None) -> int:
                 "medium_in_band": table["medium_in_band"], "expert_reaches_aim": table["expert_reaches_aim"],
                 "seconds_to_load_or_generate": round(time.time() - t, 1)}
             print(name, cards[name]["normalized_mean"], flush=True)
+    # Re-read just before writing so that a run for other envs that finished meanwhile is not overwritten.
+    latest = json.loads(out_path.read_text()) if out_path.exists() else {}
+    cards = latest | {k: v for k, v in cards.items() if k.split("-", 1)[0] in args.envs or k not in latest}
     atomic_write_json(out_path, cards)
     print("\n| dataset | transitions | episodes | normalised return of its episodes | D4RL's size |")
     print("|---|---|---|---|---|")
