@@ -13,13 +13,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "scripts"))
 from cgm_lite import data  # noqa: E402
 from cgm_lite.utils import atomic_write_json  # noqa: E402
-
-# D4RL's sizes (reference.md §4: 1M steps per level, medium-expert = both). Their return statistics and
-# the medium-replay sizes are not in our reference material, so the table does not quote them.
-D4RL_SIZE = {"random": "1M", "medium": "1M", "expert": "1M", "medium-expert": "2M",
-             "medium-replay": "the replay buffer up to medium"}
+from readme_tables import dataset_table  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -49,13 +46,7 @@ def main(argv=None) -> int:
     latest = json.loads(out_path.read_text()) if out_path.exists() else {}
     cards = latest | {k: v for k, v in cards.items() if k.split("-", 1)[0] in args.envs or k not in latest}
     atomic_write_json(out_path, cards)
-    print("\n| dataset | transitions | episodes | normalised return of its episodes | D4RL's size |")
-    print("|---|---|---|---|---|")
-    for name, c in cards.items():
-        env, level = name.split("-", 1)
-        size = D4RL_SIZE[level]
-        print(f"| {name} | {c['transitions']:,} | {c['episodes']:,} | {c['normalized_mean']:.1f} +- "
-              f"{c['normalized_std']:.1f} | {size} |")
+    print("\n" + dataset_table())
     return 0
 
 

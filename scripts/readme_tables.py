@@ -1,4 +1,4 @@
-"""Print the README's tables (behaviour policies and shipped checkpoints) from the committed cards.
+"""Print the README's tables (datasets, behaviour policies, shipped checkpoints) from the committed cards.
 
     python scripts/readme_tables.py
 """
@@ -9,6 +9,23 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# D4RL's sizes (reference.md §4: 1M steps per level, medium-expert = both). Their return statistics and
+# the medium-replay sizes are not in our reference material, so the table does not quote them.
+D4RL_SIZE = {"random": "1M", "medium": "1M", "expert": "1M", "medium-expert": "2M",
+             "medium-replay": "the replay buffer up to medium"}
+
+
+def dataset_table() -> str:
+    """The dataset table from data/datasets.json (written by scripts/dataset_cards.py)."""
+    cards = json.loads((ROOT / "data" / "datasets.json").read_text())
+    rows = ["| dataset | transitions | episodes | normalised return of its episodes | D4RL's size |",
+            "|---|---|---|---|---|"]
+    for name, c in cards.items():
+        level = name.split("-", 1)[1]
+        rows.append(f"| {name} | {c['transitions']:,} | {c['episodes']:,} | {c['normalized_mean']:.1f} +- "
+                    f"{c['normalized_std']:.1f} | {D4RL_SIZE[level]} |")
+    return "\n".join(rows)
 
 
 def policy_table() -> str:
@@ -48,5 +65,5 @@ def checkpoint_table() -> str:
 
 
 if __name__ == "__main__":
-    print(policy_table(), checkpoint_table(), sep="\n\n")
+    print(dataset_table(), policy_table(), checkpoint_table(), sep="\n\n")
     sys.exit(0)
