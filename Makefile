@@ -2,7 +2,7 @@
 VENV ?= .venv
 PY := $(VENV)/bin/python
 # Tests: unit tests + every notebook under nbval (strict: every output compared, except cells marked
-# NBVAL_IGNORE_OUTPUT and stderr, see tests/conftest.py), two workers.
+# NBVAL_IGNORE_OUTPUT and stderr, see conftest.py at the top), two workers.
 PYTEST_ARGS ?= -n 2 --dist loadfile
 
 .PHONY: setup lab test notebooks doctor clean-cache

@@ -26,8 +26,8 @@ def main(argv=None) -> int:
     import numpy as np
     import torch
     torch.set_num_threads(args.threads)
-    from cgm_lite.pipeline import load_agent
-    from cgm_lite.rollout import evaluate
+    from cgm_lite.experiments.pipeline import load_agent
+    from cgm_lite.experiments.rollout import evaluate
     from cgm_lite.utils import write_result
     agent = load_agent(args.checkpoint)
     evaluate(agent, episodes=1, seed=0, max_steps=20)  # warm-up (imports, first env)
@@ -37,7 +37,7 @@ def main(argv=None) -> int:
     t = time.perf_counter()
     s = evaluate(agent, episodes=args.episodes, seed=args.seed, batched=False)
     ts = time.perf_counter() - t
-    out = {"benchmark": "cgm_lite.rollout.evaluate, batched vs sequential", "checkpoint": str(args.checkpoint),
+    out = {"benchmark": "cgm_lite.experiments.rollout.evaluate, batched vs sequential", "checkpoint": str(args.checkpoint),
            "algo": agent.algo, "episodes": args.episodes, "seed": args.seed,
            "env_steps": int(b.lengths.sum()), "batched_s": round(tb, 2), "sequential_s": round(ts, 2),
            "speedup": round(ts / tb, 2), "same_returns": bool(np.allclose(b.returns, s.returns, rtol=1e-4)),

@@ -1,9 +1,9 @@
-"""Time the vectorised GAE (cgm_lite.gae.gae) on 1M transitions against the plain Python loop.
+"""Time the vectorised GAE (cgm_lite.advantage.gae.gae) on 1M transitions against the plain Python loop.
 
 The data are synthetic but shaped like D4RL MuJoCo data: float32 rewards and values, episodes of 1 to
 1000 steps ending in a terminal (the agent fell) or a 1000-step timeout. Each lambda is timed
 ``--repeats`` times (best, median and the first call reported); the loop, which takes a good part of a
-second, runs once. Both results are compared (max abs difference). Target (issue 4): <= 0.02 s for 1M.
+second, runs once. Both results are compared (max abs difference). Target: <= 0.02 s for 1M.
 Writes benchmarks/results/gae.json.
 
     .venv/bin/python benchmarks/bench_gae.py
@@ -14,13 +14,16 @@ import argparse
 import os
 import platform
 import statistics
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from cgm_lite.gae import gae, reference_gae
-from cgm_lite.utils import atomic_write_json
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # the repository, for tests/reference.py
+from cgm_lite.advantage.gae import gae  # noqa: E402
+from cgm_lite.utils import atomic_write_json  # noqa: E402
+from tests.reference import reference_gae  # noqa: E402  (the plain loop the unit tests compare with)
 
 OUT = Path(__file__).parent / "results" / "gae.json"
 
@@ -83,7 +86,7 @@ def main() -> None:
               f"(best {row['vectorised_best_s'] * 1e3:5.2f}, first {row['vectorised_first_s'] * 1e3:5.2f})  "
               f"python loop {loop_s:6.2f} s  x{row['speedup_median']:<6} max|diff| {row['max_abs_diff']:.1e}")
     result = {
-        "what": "cgm_lite.gae.gae on synthetic D4RL-like transitions vs a plain Python loop (reference_gae)",
+        "what": "cgm_lite.advantage.gae.gae on synthetic D4RL-like transitions vs a plain Python loop (reference_gae)",
         "transitions": args.n, "episodes": int((data[3] | data[4]).sum()), "gamma": gamma,
         "repeats": args.repeats, "target_s": 0.02,
         # best of the repeats is timeit's measure of the code's own cost (slower repeats were interrupted

@@ -18,12 +18,12 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=200_000)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "generation.json")
     args = ap.parse_args(argv)
-    from cgm_lite.data import generate
+    from cgm_lite.data.regenerated import generate
     from cgm_lite.utils import write_result
     t = time.perf_counter()
     ds = generate(args.name, size=args.size, progress=False)
     sec = time.perf_counter() - t
-    out = {"benchmark": "dataset generation (cgm_lite.data.generate, 8 envs in lockstep, numpy policy)",
+    out = {"benchmark": "dataset generation (cgm_lite.data.regenerated.generate, 8 envs in lockstep, numpy policy)",
            "dataset": args.name, "transitions": len(ds), "episodes": ds.summary()["episodes"],
            "seconds": round(sec, 2), "transitions_per_s": round(len(ds) / sec, 1),
            "seconds_per_200k": round(sec * 200_000 / len(ds), 2)}

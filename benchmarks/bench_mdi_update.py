@@ -19,11 +19,12 @@ from pathlib import Path
 
 import torch
 
-from cgm_lite import presets
-from cgm_lite.baselines import BCPolicy, DecisionTransformer
-from cgm_lite.cgm import CGM, count_parameters
+from cgm_lite.agents.bc import BCPolicy
+from cgm_lite.agents.dt import DecisionTransformer
+from cgm_lite.config import preset
+from cgm_lite.mdi.cgm import CGM, count_parameters
 from cgm_lite.utils import atomic_write_json, set_seed
-from cgm_lite.windows import WindowBatch
+from cgm_lite.mdi.windows import WindowBatch
 
 MODELS = {"CGM": CGM, "DT": DecisionTransformer, "BC": BCPolicy}
 OUT = Path(__file__).parent / "results" / "mdi_update.json"
@@ -91,7 +92,7 @@ def main(argv=None):
     load_before = os.getloadavg()
     rows = []
     for size in ("lesson", "paper"):
-        cfg = presets.make_config(size, obs_dim=11, act_dim=3)
+        cfg = preset(size).model.sized(11, 3)
         batch = synthetic_batch(cfg, args.batch)
         for dtype in ("fp32", "bf16"):
             models, updates = {}, {}
@@ -124,7 +125,7 @@ def main(argv=None):
                           "python": platform.python_version(), "torch": torch.__version__,
                           "cpus": os.cpu_count(), "load_average_1_5_15min_before": load_before,
                           "load_average_1_5_15min_after": os.getloadavg()},
-              "configs": {s: presets.make_config(s, 11, 3).to_dict() for s in ("lesson", "paper")},
+              "configs": {s: preset(s).model.sized(11, 3).to_dict() for s in ("lesson", "paper")},
               "results": rows, "ratio_cgm_over_dt": ratios, "target_ratio": 1.2}
     atomic_write_json(args.out, result)
     print(f"wrote {args.out}")

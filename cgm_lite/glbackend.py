@@ -3,7 +3,7 @@
 MuJoCo reads ``MUJOCO_GL`` once, when it is imported. ``import cgm_lite`` therefore calls
 :func:`configure` first: a value the user set is kept (and checked); otherwise the first backend whose
 library loads is chosen, EGL (GPU or Mesa's llvmpipe) then OSMesa (pure software). Nothing here raises:
-problems are recorded and reported by :func:`require` (called by ``cgm_lite.render``) and by
+problems are recorded and reported by :func:`require` (called by ``cgm_lite.view.render``) and by
 ``python -m cgm_lite doctor``, with what to install.
 """
 from __future__ import annotations

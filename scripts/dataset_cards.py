@@ -14,7 +14,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
-from cgm_lite import data  # noqa: E402
+from cgm_lite.data import regenerated as data  # noqa: E402
 from cgm_lite.utils import atomic_write_json  # noqa: E402
 from readme_tables import dataset_table  # noqa: E402
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-# D4RL's sizes (reference.md §4: 1M steps per level, medium-expert = both). Their return statistics and
-# the medium-replay sizes are not in our reference material, so the table does not quote them.
+# D4RL's sizes (Fu et al. 2020: 1M steps per level, medium-expert = both). We do not have the return
+# statistics or the medium-replay sizes of its files, so the table does not quote them.
 D4RL_SIZE = {"random": "1M", "medium": "1M", "expert": "1M", "medium-expert": "2M",
              "medium-replay": "the replay buffer up to medium"}
 
@@ -52,10 +52,8 @@ def checkpoint_table() -> str:
     rows = ["| algo | updates | final loss | normalised score (mean +- std, 10 episodes) | return | episode length |",
             "|---|---|---|---|---|---|"]
     for ds in sorted((ROOT / "data" / "checkpoints").iterdir()):
-        for algo in ("cgm", "cgm-noae", "dt", "bc"):
-            p = ds / algo / "card.json"
-            if not p.exists():
-                continue
+        for p in sorted(ds.glob("*/card.json")):  # one folder per shipped algo
+            algo = p.parent.name
             c = json.loads(p.read_text())
             e = c["evaluation"]
             rows.append(f"| {algo} ({ds.name}) | {c['updates']:,} | {c['final_loss_mean_last_100']:.3f} | "

@@ -25,7 +25,7 @@ out, cmd = Path(sys.argv[1]), sys.argv[2]
 ev = json.loads((out / "evaluation.json").read_text())
 state = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=True)
 card = {"algo": ev["algo"], "dataset": ev["dataset"], "dataset_fingerprint": ev["dataset_fingerprint"],
-        "preset": ev["preset"], "updates": state["step"], "seed": state["train_config"]["seed"],
+        "preset": ev["preset"], "updates": state["step"], "seed": state["seed"],
         "train_config": state["train_config"], "final_loss_mean_last_100": sum(state["losses"][-100:]) / 100,
         "training_command": cmd,
         "evaluation_command": f"python -m cgm_lite evaluate --checkpoint {out}/checkpoint.pt --episodes {ev['episodes']} --seed 100",

@@ -2,9 +2,10 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite import presets
-from cgm_lite.baselines import BCPolicy, DecisionTransformer
-from cgm_lite.windows import WindowBatch
+from cgm_lite.agents.bc import BCPolicy
+from cgm_lite.agents.dt import DecisionTransformer
+from cgm_lite.config import MDIConfig
+from cgm_lite.mdi.windows import WindowBatch
 
 OBS, ACT, K = 4, 2, 6
 
@@ -13,7 +14,7 @@ pytestmark = pytest.mark.usefixtures("float64")
 
 
 def cfg(**kw):
-    return presets.MDIConfig(obs_dim=OBS, act_dim=ACT, embed_dim=16, n_layers=2, context=K, **kw)
+    return MDIConfig(obs_dim=OBS, act_dim=ACT, embed_dim=16, n_layers=2, context=K, **kw)
 
 
 def inputs(B=2):

@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite import presets
-from cgm_lite.cgm import CGM, action_loss, count_parameters
-from cgm_lite.windows import WindowBatch
+from cgm_lite.config import ABLATIONS, MDIConfig, preset
+from cgm_lite.mdi.cgm import CGM, VARIANTS as VARIANT_TABLE, action_loss, count_parameters
+from cgm_lite.mdi.windows import WindowBatch
 
 OBS, ACT, K = 5, 2, 8
 VARIANTS = [None, "a", "b", "c", "d", "e", "f"]
@@ -15,7 +15,7 @@ pytestmark = pytest.mark.usefixtures("float64")
 
 def small(**kw):
     kw = {"embed_dim": 16, "n_layers": 2, "n_heads": 2, "context": K, "conv_window": 3, **kw}
-    return presets.MDIConfig(obs_dim=OBS, act_dim=ACT, **kw)
+    return MDIConfig(obs_dim=OBS, act_dim=ACT, **kw)
 
 
 def inputs(B=2, seed=0):
@@ -140,15 +140,23 @@ def test_bad_inputs_name_the_argument():
 
 
 def test_presets_and_config_validation():
-    les, pap = presets.lesson(11, 3), presets.paper(11, 3)
+    les, pap = preset("lesson").model.sized(11, 3), preset("paper").model.sized(11, 3)
     assert (les.embed_dim, les.n_layers, les.context) == (64, 1, 20)
     assert (pap.embed_dim, pap.n_layers, pap.n_heads, pap.dropout, pap.context) == (128, 2, 2, 0.1, 20)
-    assert presets.paper(11, 3, ablation="c").ablation == "c"
+    assert preset("paper").model.sized(11, 3, ablation="c").ablation == "c"
     assert count_parameters(CGM(pap)) > count_parameters(CGM(les))
     for kw, msg in [({"ablation": "z"}, "ablation"), ({"embed_dim": 30, "n_heads": 4}, "divisible"),
                     ({"conditioning": "reward"}, "conditioning"), ({"dropout": 1.0}, "dropout"),
                     ({"context": 0}, "context"), ({"embed_dim": 7, "n_heads": 1}, "even")]:
         with pytest.raises(ValueError, match=msg):
-            presets.MDIConfig(obs_dim=3, act_dim=1, **kw)
+            MDIConfig(obs_dim=3, act_dim=1, **kw)
     with pytest.raises(ValueError, match="preset"):
-        presets.make_config("huge", 3, 1)
+        preset("huge")
+
+
+def test_variant_table_covers_every_ablation():
+    # the model's table of variants and the config's list of ablations name the same letters
+    assert set(VARIANT_TABLE) == {None} | set(ABLATIONS) == set(VARIANTS)
+    assert VARIANT_TABLE[None] == ("convformer", "dual", "mlp")
+    assert VARIANT_TABLE["d"][0] is None and VARIANT_TABLE["e"][1] is None   # no ConvFormer / no dual
+    assert VARIANT_TABLE["f"][2] == "transformer"

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite.convformer import (ConvBlock, ConvFormerBlock, ConvModule, FeedForward, causal_conv1d,
-                                 causal_conv_matrix, depthwise_causal_conv, receptive_field)
+from cgm_lite.mdi.convformer import (ConvBlock, ConvFormerBlock, ConvModule, FeedForward, causal_conv1d,
+                                     causal_conv_matrix, depthwise_causal_conv, receptive_field)
 
 
 pytestmark = pytest.mark.usefixtures("float64")

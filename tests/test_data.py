@@ -2,8 +2,15 @@
 import numpy as np
 import pytest
 
-from cgm_lite import data
-from cgm_lite.dataset import OfflineDataset
+import cgm_lite.data
+from cgm_lite.data import regenerated as data
+from cgm_lite.data.dataset import OfflineDataset
+
+
+def test_package_reexports_only_the_loader():
+    assert cgm_lite.data.load_dataset is data.load_dataset and cgm_lite.data.NAMES == data.NAMES
+    assert set(cgm_lite.data.__all__) == {"load_dataset", "NAMES"}
+    assert "hopper-medium-replay" in data.NAMES and len(data.NAMES) == 15
 
 
 @pytest.fixture()

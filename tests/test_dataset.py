@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from cgm_lite.dataset import OfflineDataset
+from cgm_lite.data.dataset import OfflineDataset, episode_ends
 
 
 def make(n=10, terminals=(2,), timeouts=(5,), **kw):
@@ -65,3 +65,14 @@ def test_subset_keeps_optional_fields():
     ds = make(qpos=np.arange(10.0)[:, None])
     sub = ds.subset(slice(3, 6))
     assert len(sub) == 3 and sub.qpos[:, 0].tolist() == [3, 4, 5]
+
+
+def test_episode_ends_function():
+    # a terminal, a timeout, and the last transition always closes the last episode
+    assert episode_ends([0, 1, 0, 0, 0], [0, 0, 0, 1, 0]).tolist() == [False, True, False, True, True]
+    assert episode_ends(np.zeros(0, bool), np.zeros(0, bool)).tolist() == []
+    term = np.array([True, False])
+    episode_ends(term, np.zeros(2, bool))
+    assert term.tolist() == [True, False]  # the inputs are not modified
+    with pytest.raises(ValueError, match="transition 1 is marked both terminal and timeout"):
+        episode_ends([0, 1], [0, 1])

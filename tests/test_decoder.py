@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite.decoder import AdvantageDecoder
-from cgm_lite.dual_attention import sinusoidal_positions
+from cgm_lite.mdi.decoder import AdvantageDecoder
+from cgm_lite.mdi.dual_attention import sinusoidal_positions
 
 
 pytestmark = pytest.mark.usefixtures("float64")

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite.dual_attention import (CausalSelfAttentionBlock, DualTransformerBlock, causal_keys,
-                                     deinterleave, dual_attention_rule, interleave,
-                                     multihead_attention, sinusoidal_positions)
+from cgm_lite.mdi.dual_attention import (CausalSelfAttentionBlock, DualTransformerBlock, causal_keys,
+                                         deinterleave, dual_attention_rule, interleave,
+                                         multihead_attention, sinusoidal_positions)
 
 
 pytestmark = pytest.mark.usefixtures("float64")
@@ -107,9 +107,16 @@ def test_state_only_mode_equals_full_block():
     mask[1, :2] = False
     for m in (None, mask):
         s_full, _ = blk(hs, ha, m, torch.arange(5))
-        s_only, a_none = blk(hs, ha, m, torch.arange(5), need_actions=False)
-        assert a_none is None
+        s_only, _ = blk(hs, ha, m, torch.arange(5), need_actions=False)
         np.testing.assert_allclose(s_only.detach().numpy(), s_full.detach().numpy(), atol=1e-12)
+
+
+def test_state_only_mode_returns_none_for_the_action_stream():
+    torch.manual_seed(5)
+    blk = DualTransformerBlock(8, n_heads=2).eval()
+    hs, ha = torch.randn(2, 5, 8), torch.randn(2, 5, 8)
+    _, a_none = blk(hs, ha, None, torch.arange(5), need_actions=False)
+    assert a_none is None
 
 
 def test_attention_maps_rows_and_zeros():

@@ -1,11 +1,12 @@
 import numpy as np
 import pytest
 
-from cgm_lite.cgm import action_loss
-from cgm_lite.convformer import receptive_field
-from cgm_lite.dual_attention import dual_attention_rule
-from cgm_lite.exercises_mdi import (check_action_loss, check_dual_rule, check_receptive_field,
-                                    measured_dual_dependencies, measured_receptive_field)
+from cgm_lite.mdi.cgm import action_loss
+from cgm_lite.mdi.convformer import receptive_field
+from cgm_lite.mdi.dual_attention import dual_attention_rule
+from cgm_lite.exercises.convformer import check_receptive_field, measured_receptive_field
+from cgm_lite.exercises.decoder_and_cgm import check_action_loss
+from cgm_lite.exercises.dual_attention import check_dual_rule, measured_dual_dependencies
 
 
 def test_measured_receptive_field_matches_the_formula():

@@ -2,8 +2,10 @@
 import numpy as np
 import pytest
 
-from cgm_lite import gae as G
-from cgm_lite.dataset import OfflineDataset
+from cgm_lite.advantage import gae as G
+from cgm_lite.config import GAEConfig
+from cgm_lite.data.dataset import OfflineDataset
+from tests.reference import reference_discounted_cumsum, reference_episode_ends, reference_gae
 
 
 def random_episodes(n, seed, p_end=0.01):
@@ -22,16 +24,53 @@ def random_episodes(n, seed, p_end=0.01):
 
 # ----------------------------------------------------------------------------- the scan
 
-@pytest.mark.parametrize("n", [1, 7, 4096, 4097, 20_000, 123_457])
+# The library has no small-input loop any more: the blocked scan runs for every n, so small n (one block
+# of one step, padded last blocks: n = 5 -> 2 x 3 blocks, n = 17 -> 4 x 5) are checked as well as large.
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 7, 8, 9, 17, 100, 4096, 4097, 20_000, 123_457])
 @pytest.mark.parametrize("discount", [0.0, 0.3 * 0.99, 0.95 * 0.99, 0.99, 1.0])
 def test_discounted_cumsum_equals_loop(n, discount):
     rng = np.random.default_rng(n)
     x = rng.normal(size=n)
-    ends = rng.random(n) < 0.004
+    ends = rng.random(n) < (0.004 if n > 100 else 0.2)
     ends[-1] = True
     got = G.discounted_cumsum(x, discount, ends)
-    want = G.reference_discounted_cumsum(x, discount, ends)
+    want = reference_discounted_cumsum(x, discount, ends)
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("n", range(1, 9))
+def test_discounted_cumsum_every_end_pattern_of_short_sequences(n):
+    # every placement of episode ends (the last step open or closed) on sequences of 1..8 steps
+    x = np.random.default_rng(n).normal(size=n)
+    for bits in range(2 ** n):
+        ends = np.array([(bits >> i) & 1 for i in range(n)], dtype=bool)
+        np.testing.assert_allclose(G.discounted_cumsum(x, 0.9, ends),
+                                   reference_discounted_cumsum(x, 0.9, ends), rtol=1e-12, atol=1e-12,
+                                   err_msg=f"ends={ends.astype(int).tolist()}")
+
+
+def test_discounted_cumsum_hand_computed_small_cases():
+    # n = 1: y = x; n = 2 without an end: y0 = x0 + d x1; with an end at 0: nothing flows back
+    np.testing.assert_allclose(G.discounted_cumsum([3.0], 0.5, [False]), [3.0])
+    np.testing.assert_allclose(G.discounted_cumsum([1.0, 2.0], 0.5, [False, True]), [2.0, 2.0])
+    np.testing.assert_allclose(G.discounted_cumsum([1.0, 2.0], 0.5, [True, True]), [1.0, 2.0])
+    np.testing.assert_allclose(G.discounted_cumsum([1.0, 2.0, 4.0], 0.5, [False, False, False]),
+                               [1.0 + 1.0 + 1.0, 2.0 + 2.0, 4.0])
+    assert G.discounted_cumsum(np.zeros(0), 0.5, np.zeros(0, bool)).shape == (0,)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 4, 5, 9, 16, 17, 100, 5000])
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_discounted_cumsum_leaves_its_input_unchanged(n, dtype):
+    rng = np.random.default_rng(n)
+    x = rng.normal(size=n).astype(dtype)
+    ends = rng.random(n) < 0.1
+    x_before, ends_before = x.copy(), ends.copy()
+    for discount in (0.0, 0.5, 1.0):
+        y = G.discounted_cumsum(x, discount, ends)
+        assert y is not x
+        np.testing.assert_array_equal(x, x_before)
+        np.testing.assert_array_equal(ends, ends_before)
 
 
 def test_discounted_cumsum_small_discount_long_episode_no_underflow_trouble():
@@ -42,7 +81,7 @@ def test_discounted_cumsum_small_discount_long_episode_no_underflow_trouble():
     ends[-1] = True
     for d in (1e-3, 1e-30):
         np.testing.assert_allclose(G.discounted_cumsum(x, d, ends),
-                                   G.reference_discounted_cumsum(x, d, ends), rtol=1e-12, atol=1e-12)
+                                   reference_discounted_cumsum(x, d, ends), rtol=1e-12, atol=1e-12)
 
 
 def test_discounted_cumsum_discount_one_without_ends_is_reverse_cumsum():
@@ -55,7 +94,7 @@ def test_discounted_cumsum_discount_one_without_ends_is_reverse_cumsum():
 def test_discounted_cumsum_writes_into_out():
     x = np.random.default_rng(1).normal(size=10_000)
     ends = np.zeros(10_000, bool)
-    want = G.reference_discounted_cumsum(x, 0.9, ends)
+    want = reference_discounted_cumsum(x, 0.9, ends)
     out = x.copy()
     assert G.discounted_cumsum(out, 0.9, ends, out=out) is out
     np.testing.assert_allclose(out, want, rtol=1e-10, atol=1e-12)
@@ -64,11 +103,11 @@ def test_discounted_cumsum_writes_into_out():
 # ----------------------------------------------------------------------------- GAE
 
 @pytest.mark.parametrize("lam", [0.0, 0.3, 0.95, 1.0])
-@pytest.mark.parametrize("n", [50, 30_000])
+@pytest.mark.parametrize("n", [1, 2, 3, 17, 50, 30_000])
 def test_gae_equals_reference_loop(lam, n):
-    r, v, nv, term, tout = random_episodes(n, seed=int(lam * 100) + n)
+    r, v, nv, term, tout = random_episodes(n, seed=int(lam * 100) + n, p_end=0.01 if n > 50 else 0.2)
     got = G.gae(r, v, nv, term, tout, 0.99, lam)
-    want = G.reference_gae(r, v, nv, term, tout, 0.99, lam)
+    want = reference_gae(r, v, nv, term, tout, 0.99, lam)
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
 
 
@@ -98,6 +137,7 @@ def test_hand_computed_three_steps_with_terminal():
     d0 = 1.0 + 0.9 * 1.0 - 0.5  # 1.4
     want = [d0 + 0.45 * d1 + 0.45 ** 2 * d2, d1 + 0.45 * d2, d2]
     np.testing.assert_allclose(G.gae(r, v, nv, term, tout, g, lam), want)
+    np.testing.assert_allclose(reference_gae(r, v, nv, term, tout, g, lam), want)  # the reference too
     assert want[2] == pytest.approx(1.5)
 
 
@@ -112,6 +152,14 @@ def test_hand_computed_three_steps_with_timeout():
     d1, d0 = 2.35, 1.4
     want = [d0 + 0.45 * d1 + 0.45 ** 2 * d2, d1 + 0.45 * d2, d2]
     np.testing.assert_allclose(G.gae(r, v, nv, term, tout, 0.9, 0.5), want)
+    np.testing.assert_allclose(reference_gae(r, v, nv, term, tout, 0.9, 0.5), want)
+
+
+def test_reference_episode_ends_agrees_with_the_library():
+    from cgm_lite.data.dataset import episode_ends
+    _, _, _, term, tout = random_episodes(500, seed=6, p_end=0.05)
+    np.testing.assert_array_equal(episode_ends(term, tout), reference_episode_ends(term, tout))
+    assert episode_ends([False, True, False], [False, False, False]).tolist() == [False, True, True]
 
 
 def test_gae_resets_at_episode_end():
@@ -187,47 +235,97 @@ def tiny_dataset():
 def test_relabel_matches_gae_and_normalises_like_act():
     ds = tiny_dataset()
     value_fn = lambda o: 0.5 * o[:, 0]  # noqa: E731
-    d_ae = G.relabel(ds, value_fn, gamma=0.9, lam=0.7, normalize="none", reward_scale=2.0)
-    raw = G.gae(ds.rewards * 2.0, 0.5 * ds.observations[:, 0], 0.5 * ds.next_observations[:, 0],
-                ds.terminals, ds.timeouts, 0.9, 0.7)
+    d_ae = G.relabel(ds, value_fn, GAEConfig(lam=0.7, normalize="none"), gamma=0.9, reward_scale=2.0)
+    raw = reference_gae(ds.rewards * 2.0, 0.5 * ds.observations[:, 0], 0.5 * ds.next_observations[:, 0],
+                        ds.terminals, ds.timeouts, 0.9, 0.7)
     np.testing.assert_allclose(d_ae.advantages, raw, rtol=1e-6)
-    act = G.relabel(ds, value_fn, gamma=0.9, lam=0.7, normalize="act", reward_scale=2.0)
+    assert (d_ae.gamma, d_ae.lam, d_ae.reward_scale, d_ae.normalize) == (0.9, 0.7, 2.0, "none")
+    act = G.relabel(ds, value_fn, GAEConfig(lam=0.7, normalize="act"), gamma=0.9, reward_scale=2.0)
     nz = raw[raw != 0]
     np.testing.assert_allclose(act.advantages, raw / nz.std() * 2.0, rtol=1e-6)
     assert act.adv_factor == pytest.approx(2.0 / nz.std())
+    # the factor after the division is GAEConfig.adv_scale
+    act3 = G.relabel(ds, value_fn, GAEConfig(lam=0.7, adv_scale=3.0), gamma=0.9, reward_scale=2.0)
+    np.testing.assert_allclose(act3.advantages, raw / nz.std() * 3.0, rtol=1e-6)
     # no mean-centring: signs are kept
     np.testing.assert_array_equal(np.sign(act.advantages), np.sign(raw))
     assert act.advantages.dtype == np.float32 and act.observations is ds.observations
 
 
-def test_relabel_uses_the_value_functions_reward_scale():
-    class Scaled:
+def test_relabel_default_config_is_acts():
+    ds = tiny_dataset()
+    value_fn = lambda o: 0.5 * o[:, 0]  # noqa: E731
+    raw = reference_gae(ds.rewards, 0.5 * ds.observations[:, 0], 0.5 * ds.next_observations[:, 0],
+                        ds.terminals, ds.timeouts, 0.9, 0.0)  # lam = 0 (ACT's MuJoCo value)
+    d_ae = G.relabel(ds, value_fn, gamma=0.9)
+    nz = raw[raw != 0]
+    np.testing.assert_allclose(d_ae.advantages, raw / nz.std() * 2.0, rtol=1e-6)
+    assert d_ae.lam == 0.0 and d_ae.normalize == "act" and d_ae.reward_scale == 1.0
+
+
+def test_relabel_uses_the_value_functions_reward_scale_and_gamma():
+    class Fitted:
         reward_scale = 3.0
+        gamma = 0.5
 
         def predict(self, o):
-            return np.zeros(len(o))
-    d_ae = G.relabel(tiny_dataset(), Scaled(), gamma=0.9, lam=0.0, normalize="none")
-    np.testing.assert_allclose(d_ae.advantages, tiny_dataset().rewards * 3.0)
+            return o[:, 0].astype(np.float64)
+    ds = tiny_dataset()
+    d_ae = G.relabel(ds, Fitted(), GAEConfig(lam=0.0, normalize="none"))
+    want = ds.rewards * 3.0 + 0.5 * (~ds.terminals) * ds.next_observations[:, 0] - ds.observations[:, 0]
+    np.testing.assert_allclose(d_ae.advantages, want, rtol=1e-6)
+    assert d_ae.gamma == 0.5 and d_ae.reward_scale == 3.0
+    # explicit arguments win over what the value function says
+    d_ae = G.relabel(ds, Fitted(), GAEConfig(lam=0.0, normalize="none"), gamma=0.9, reward_scale=1.0)
+    want = ds.rewards + 0.9 * (~ds.terminals) * ds.next_observations[:, 0] - ds.observations[:, 0]
+    np.testing.assert_allclose(d_ae.advantages, want, rtol=1e-6)
+
+
+def test_relabel_reads_gamma_from_a_fitted_value_net():
+    from cgm_lite.advantage.value import fit_value
+    from cgm_lite.config import ValueConfig
+    ds = tiny_dataset()
+    fit = fit_value(ds, ValueConfig(gamma=0.8, steps=2, batch_size=4, hidden=4, n_layers=1,
+                                    reward_scale=2.0), progress=False)
+    assert fit.model.gamma == pytest.approx(0.8)
+    d_ae = G.relabel(ds, fit.model, GAEConfig(lam=0.5, normalize="none"))
+    want = reference_gae(ds.rewards * 2.0, fit.model.predict(ds.observations),
+                         fit.model.predict(ds.next_observations), ds.terminals, ds.timeouts, 0.8, 0.5)
+    np.testing.assert_allclose(d_ae.raw_advantages, want, rtol=1e-6, atol=1e-6)
+    assert d_ae.gamma == pytest.approx(0.8) and d_ae.reward_scale == pytest.approx(2.0)
 
 
 def test_relabel_bad_input():
     ds = tiny_dataset()
-    with pytest.raises(ValueError, match="normalize"):
-        G.relabel(ds, lambda o: o[:, 0], normalize="zscore")
+    fn = lambda o: o[:, 0]  # noqa: E731
+    with pytest.raises(ValueError, match="normalize must be one of 'act', 'none'"):
+        GAEConfig(normalize="zscore")
     with pytest.raises(ValueError, match="lam"):
-        G.relabel(ds, lambda o: o[:, 0], lam=2.0)
+        GAEConfig(lam=2.0)
+    with pytest.raises(ValueError, match="adv_scale"):
+        GAEConfig(adv_scale=0.0)
+    with pytest.raises(ValueError, match="cfg must be a GAEConfig"):
+        G.relabel(ds, fn, {"lam": 0.5}, gamma=0.9)
+    with pytest.raises(ValueError, match="pass gamma"):  # a plain callable does not know its discount
+        G.relabel(ds, fn)
+    with pytest.raises(ValueError, match="gamma"):
+        G.relabel(ds, fn, gamma=1.5)
+    with pytest.raises(ValueError, match="reward_scale"):
+        G.relabel(ds, fn, gamma=0.9, reward_scale=0.0)
     with pytest.raises(ValueError, match="returned 1 values"):
-        G.relabel(ds, lambda o: np.zeros(1))
+        G.relabel(ds, lambda o: np.zeros(1), gamma=0.9)
     with pytest.raises(ValueError, match="dataset must be an OfflineDataset"):
-        G.relabel({"observations": 1}, lambda o: o)
+        G.relabel({"observations": 1}, fn, gamma=0.9)
     with pytest.raises(ValueError, match="vary"):
         G.normalize_advantages(np.zeros(5))
+    with pytest.raises(ValueError, match="normalize"):
+        G.normalize_advantages(np.arange(5.0), "zscore")
 
 
 # ----------------------------------------------------------------------------- the stitching toy
 
 def test_crossing_toy_rtg_is_poisoned_and_ae_is_not():
-    from cgm_lite.exercises_advantage import crossing_toy, toy_advantages
+    from cgm_lite.exercises.gae_relabelling import crossing_toy, toy_advantages
     toy = crossing_toy()
     d = toy.dataset
     rtg = G.returns_to_go(d.rewards, d.terminals, d.timeouts)
@@ -238,12 +336,12 @@ def test_crossing_toy_rtg_is_poisoned_and_ae_is_not():
     assert ae[t_right] > ae[t_up]  # the advantage prefers the short way (the stitch)
     assert toy_advantages(toy, lam=1.0)[t_right] < toy_advantages(toy, lam=1.0)[t_up]
     # relabel with the toy's exact value function gives the same labels
-    d_ae = G.relabel(d, toy.value_fn(0.99), gamma=0.99, lam=0.0, normalize="none")
+    d_ae = G.relabel(d, toy.value_fn(0.99), GAEConfig(lam=0.0, normalize="none"), gamma=0.99)
     np.testing.assert_allclose(d_ae.advantages, ae, rtol=1e-6)
 
 
 def test_stitching_lambda_checker():
-    from cgm_lite import exercises_advantage as E
+    from cgm_lite.exercises import gae_relabelling as E
     lam = E.stitching_lambda()
     toy = E.crossing_toy()
     right = [toy.label(t) for t in range(len(toy.state))].index("S -> X")

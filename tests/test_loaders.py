@@ -3,7 +3,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cgm_lite.loaders import load_d4rl_hdf5, load_minari
+from cgm_lite.data.loaders import load_d4rl_hdf5, load_minari
 
 
 def write_d4rl(path, n=12, obs_dim=11, with_next=True, drop=None):

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import cgm_lite  # noqa: F401  (chooses MUJOCO_GL before mujoco is imported)
-from cgm_lite import meshcat_view as mv
+from cgm_lite.view import meshcat_view as mv
 
 mujoco = pytest.importorskip("mujoco")
 meshcat = pytest.importorskip("meshcat")

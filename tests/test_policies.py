@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from cgm_lite.policies import KEYS, load_policy, save_policy
+from cgm_lite.data.policies import KEYS, load_policy, save_policy
 
 
 def params(obs=4, act=2, h=8, seed=0):

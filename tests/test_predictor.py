@@ -3,10 +3,12 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite import predictor as P
-from cgm_lite.dataset import OfflineDataset
-from cgm_lite.gae import AEDataset, relabel
-from cgm_lite.value import ObsNormalizer, expectile
+from cgm_lite.advantage import predictor as P
+from cgm_lite.advantage.expectile import expectile
+from cgm_lite.advantage.gae import AEDataset, relabel
+from cgm_lite.config import GAEConfig, PredictorConfig, preset
+from cgm_lite.data.dataset import OfflineDataset
+from cgm_lite.data.normalizer import ObsNormalizer
 
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -24,13 +26,17 @@ def two_state_ae(n=800, seed=0):
                      gamma=0.99, lam=0.0, reward_scale=1.0, normalize="none", adv_factor=1.0), k
 
 
-SMALL = dict(hidden=32, n_layers=2, batch_size=512, lr=1e-3, weight_decay=0.0, progress=False)
+SMALL = dict(hidden=32, n_layers=2, batch_size=512, lr=1e-3, weight_decay=0.0)
+
+
+def small(sigma2, **kw) -> PredictorConfig:
+    return PredictorConfig(**(SMALL | dict(sigma2=sigma2) | kw))
 
 
 @pytest.mark.parametrize("sigma2", [0.5, 0.9])
 def test_fit_predictor_learns_the_expectile_per_state(sigma2):
     d_ae, k = two_state_ae()
-    fit = P.fit_predictor(d_ae, sigma2, steps=1000, **SMALL)
+    fit = P.fit_predictor(d_ae, small(sigma2, steps=1000), progress=False)
     got = fit.model.predict(np.eye(2))
     want = [expectile(d_ae.advantages[k == s], sigma2) for s in (0, 1)]
     np.testing.assert_allclose(got, want, atol=0.1)
@@ -39,17 +45,19 @@ def test_fit_predictor_learns_the_expectile_per_state(sigma2):
 
 def test_high_sigma2_goes_towards_the_maximum():
     d_ae, k = two_state_ae()
-    lo = P.fit_predictor(d_ae, 0.5, steps=600, **SMALL).model.predict(np.eye(2))
-    hi = P.fit_predictor(d_ae, 0.98, steps=600, **SMALL).model.predict(np.eye(2))
+    lo = P.fit_predictor(d_ae, small(0.5, steps=600), progress=False).model.predict(np.eye(2))
+    hi = P.fit_predictor(d_ae, small(0.98, steps=600), progress=False).model.predict(np.eye(2))
     assert np.all(hi > lo + 0.5)
     assert np.all(hi <= np.array([1.0, 2.0]) + 0.1)  # never far beyond the in-sample maximum
 
 
 def test_fit_predictor_deterministic_and_saves(tmp_path):
     d_ae, _ = two_state_ae(200)
-    a = P.fit_predictor(d_ae, 0.98, steps=30, seed=1, **SMALL)
-    b = P.fit_predictor(d_ae, 0.98, steps=30, seed=1, **SMALL)
+    a = P.fit_predictor(d_ae, small(0.98, steps=30), seed=1, progress=False)
+    b = P.fit_predictor(d_ae, small(0.98, steps=30), seed=1, progress=False)
+    c = P.fit_predictor(d_ae, small(0.98, steps=30), seed=2, progress=False)
     np.testing.assert_array_equal(a.losses, b.losses)
+    assert not np.array_equal(a.losses, c.losses)
     back = P.Predictor.load(a.model.save(tmp_path / "c.pt"))
     np.testing.assert_array_equal(back.predict(np.eye(2)), a.model.predict(np.eye(2)))
 
@@ -57,7 +65,7 @@ def test_fit_predictor_deterministic_and_saves(tmp_path):
 def test_fit_predictor_uses_a_given_normalizer():
     d_ae, _ = two_state_ae(200)
     norm = ObsNormalizer(np.full(2, 3.0), np.full(2, 2.0))
-    fit = P.fit_predictor(d_ae, 0.9, steps=2, normalizer=norm, **SMALL)
+    fit = P.fit_predictor(d_ae, small(0.9, steps=2), normalizer=norm, progress=False)
     torch.testing.assert_close(fit.model.normalizer.mean, torch.full((2,), 3.0))
 
 
@@ -67,24 +75,28 @@ def test_fit_predictor_on_relabelled_data():
     ds = OfflineDataset(observations=obs, actions=np.zeros((300, 1)), rewards=rng.normal(size=300),
                         next_observations=obs, terminals=np.zeros(300, bool),
                         timeouts=np.arange(300) % 50 == 49)
-    d_ae = relabel(ds, lambda o: o[:, 0], gamma=0.99, lam=0.0)
-    fit = P.fit_predictor(d_ae, 0.98, steps=5, **SMALL)
+    d_ae = relabel(ds, lambda o: o[:, 0], GAEConfig(lam=0.0), gamma=0.99)
+    fit = P.fit_predictor(d_ae, small(0.98, steps=5), progress=False)
     assert fit.model.predict(obs).shape == (300,)
 
 
 @pytest.mark.parametrize("kw, match", [(dict(sigma2=1.0), "sigma2"), (dict(sigma2=0.0), "sigma2"),
-                                       (dict(steps=0), "steps")])
+                                       (dict(steps=0), "steps"), (dict(batch_size=True), "batch_size"),
+                                       (dict(lr=-1.0), "lr")])
 def test_fit_predictor_bad_input(kw, match):
     d_ae, _ = two_state_ae(20)
     with pytest.raises(ValueError, match=match):
-        P.fit_predictor(d_ae, **(dict(sigma2=0.9, progress=False) | kw))
+        PredictorConfig(**(dict(sigma2=0.9) | kw))
     with pytest.raises(ValueError, match="AEDataset"):
-        P.fit_predictor(d_ae.dataset)
+        P.fit_predictor(d_ae.dataset, PredictorConfig(steps=1))
+    with pytest.raises(ValueError, match="cfg must be a PredictorConfig"):
+        P.fit_predictor(d_ae, {"sigma2": 0.9})
 
 
 def test_presets():
-    assert P.PAPER.sigma2 == 0.98 and P.PAPER.batch_size == 512 and P.PAPER.weight_decay == 5e-4
-    assert P.LESSON.steps <= 5000
+    paper = preset("paper").predictor
+    assert paper.sigma2 == 0.98 and paper.batch_size == 512 and paper.weight_decay == 5e-4
+    assert preset("lesson").predictor.steps <= 5000
 
 
 def test_binned_expectile_is_exact_per_bin():

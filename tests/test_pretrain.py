@@ -2,13 +2,13 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite import presets
-from cgm_lite.baselines import DecisionTransformer
-from cgm_lite.cgm import CGM
-from cgm_lite.pretrain import (PretrainHeads, encoder_parameters, forward_dynamics_loss,
-                               inverse_dynamics_loss, mask_count, masked_hindsight_loss, pretrain_losses,
-                               random_action_mask)
-from cgm_lite.windows import WindowBatch
+from cgm_lite.agents.dt import DecisionTransformer
+from cgm_lite.config import MDIConfig
+from cgm_lite.mdi.cgm import CGM
+from cgm_lite.mdi.pretrain import (PretrainHeads, encoder_parameters, forward_dynamics_loss,
+                                   inverse_dynamics_loss, mask_count, masked_hindsight_loss, pretrain_losses,
+                                   random_action_mask)
+from cgm_lite.mdi.windows import WindowBatch
 
 OBS, ACT, K = 4, 2, 6
 
@@ -18,7 +18,7 @@ pytestmark = pytest.mark.usefixtures("float64")
 
 def setup(seed=0, B=4, **kw):
     torch.manual_seed(seed)
-    cfg = presets.MDIConfig(obs_dim=OBS, act_dim=ACT, embed_dim=16, n_layers=1, context=K, conv_window=3,
+    cfg = MDIConfig(obs_dim=OBS, act_dim=ACT, embed_dim=16, n_layers=1, context=K, conv_window=3,
                             dropout=0.0, **kw)
     g = torch.Generator().manual_seed(seed)
     mask = torch.ones(B, K, dtype=torch.bool)

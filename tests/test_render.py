@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import cgm_lite  # noqa: F401  (chooses MUJOCO_GL before mujoco is imported)
-from cgm_lite import glbackend, render
+from cgm_lite import glbackend
+from cgm_lite.view import render
 
 
 def test_choose_respects_user_value():

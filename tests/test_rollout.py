@@ -3,10 +3,11 @@ import numpy as np
 import pytest
 import torch
 
+from cgm_lite.config import preset
 from cgm_lite.data import load_dataset
-from cgm_lite.pipeline import AdvantageSettings, load_agent, train_agent
-from cgm_lite.presets import make_config
-from cgm_lite.rollout import Agent, act, evaluate
+from cgm_lite.data.normalizer import ObsNormalizer
+from cgm_lite.experiments.pipeline import load_agent, train_agent
+from cgm_lite.experiments.rollout import Agent, act, evaluate
 
 
 class Recorder(torch.nn.Module):
@@ -31,9 +32,8 @@ class ConstPredictor:
 
 
 def agent(algo, **kw):
-    cfg = make_config("lesson", 11, 3, context=4)
-    base = dict(state_mean=np.zeros(11, np.float32), state_std=np.ones(11, np.float32), context=4,
-                env_id="Hopper-v5")
+    cfg = preset("lesson").model.sized(11, 3, context=4)
+    base = dict(normalizer=ObsNormalizer.identity(11), context=4, env_id="Hopper-v5")
     return Agent(algo, Recorder(cfg), **(base | kw))
 
 
@@ -71,12 +71,22 @@ def test_act_window_is_left_padded():
     assert torch.equal(s[0, 2:], torch.from_numpy(states[0, :2]))
 
 
+def test_act_normalises_the_raw_states():
+    norm = ObsNormalizer(np.full(11, 1.0), np.full(11, 2.0), eps=0.0)
+    ag = agent("cgm", predictor=ConstPredictor(), normalizer=norm)
+    states = np.arange(2 * 3 * 11, dtype=np.float32).reshape(2, 3, 11)
+    act(ag, states, np.zeros((2, 3, 3), np.float32), np.zeros((2, 3), np.float32), t=2)
+    s = ag.model.calls[-1][0]
+    np.testing.assert_allclose(s[:, 1:].numpy(), (states - 1.0) / 2.0)  # (obs - mean) / std, by hand
+    assert torch.all(s[:, 0] == 0)  # the padded slot stays zero
+
+
 def test_agent_bad_input():
     with pytest.raises(ValueError, match="needs its predictor"):
         agent("cgm")
     with pytest.raises(ValueError, match="needs a target_return"):
         agent("dt")
-    with pytest.raises(ValueError, match="unknown algo 'ppo'"):
+    with pytest.raises(ValueError, match=r"algo must be one of 'cgm', 'cgm-noae', 'dt', 'bc', got 'ppo'"):
         agent("ppo")
     with pytest.raises(ValueError, match="episodes must be a positive integer"):
         evaluate(agent("bc"), episodes=0)
@@ -89,17 +99,37 @@ def small():
 
 @pytest.mark.parametrize("algo", ["bc", "dt", "cgm-noae", "cgm"])
 def test_train_save_load_evaluate_batched_equals_sequential(tmp_path, small, algo):
-    settings = AdvantageSettings(value_steps=20, predictor_steps=20)
-    res = train_agent(small, algo, "lesson", steps=6, out_dir=tmp_path, progress=False, settings=settings)
+    cfg = preset("lesson").override({"value": {"steps": 20}, "predictor": {"steps": 20},
+                                     "train": {"steps": 6}})
+    res = train_agent(small, algo, cfg, out_dir=tmp_path, progress=False)
     assert res.steps == 6
     ag = load_agent(tmp_path / "checkpoint.pt", env_id="Hopper-v5")
     assert ag.algo == algo and ag.info["dataset"] == "hopper-medium-replay"
+    assert ag.info["preset"] == "lesson" and ag.info["steps"] == 6
+    assert ag.context == (1 if algo == "bc" else 20) and (ag.predictor is not None) == (algo == "cgm")
+    # the agent carries the training data's statistics
+    obs = small.observations.astype(np.float64)
+    np.testing.assert_allclose(ag.normalizer.mean.numpy(), obs.mean(0), rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(ag.normalizer.scale.numpy(), obs.std(0) + 1e-3, rtol=1e-5)
     a = evaluate(ag, episodes=3, seed=7, max_steps=60)
     b = evaluate(ag, episodes=3, seed=7, max_steps=60, batched=False)
     np.testing.assert_allclose(a.returns, b.returns, rtol=1e-4)
     np.testing.assert_array_equal(a.lengths, b.lengths)
     with pytest.raises(ValueError, match="trained for Hopper-v5, not Walker2d-v5"):
         load_agent(tmp_path / "checkpoint.pt", env_id="Walker2d-v5")
+
+
+def test_load_agent_refuses_a_checkpoint_of_the_previous_format(tmp_path):
+    path = tmp_path / "old.pt"
+    torch.save({"format": "cgm_lite-checkpoint-1", "step": 3, "model": {}, "model_config": {},
+                "extra": {"algo": "bc", "env_id": "Hopper-v5", "state_mean": np.zeros(11).tolist()}}, path)
+    with pytest.raises(ValueError, match=r"is not a cgm_lite checkpoint \(format 'cgm_lite-checkpoint-1', "
+                                         r"expected 'cgm_lite-checkpoint-2'\)"):
+        load_agent(path)
+    torch.save({"format": "cgm_lite-checkpoint-2", "step": 0, "model_config": {}, "model": {},
+                "extra": {}}, tmp_path / "plain.pt")  # a training checkpoint without an agent
+    with pytest.raises(ValueError, match="without an agent"):
+        load_agent(tmp_path / "plain.pt")
 
 
 def test_cli_train_then_evaluate(tmp_path):

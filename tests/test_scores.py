@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from cgm_lite.scores import env_family, normalized_score
+from cgm_lite.data.scores import env_family, normalized_score
 
 
 def test_reference_points():

@@ -35,3 +35,62 @@ def test_write_result_records_how_it_ran(tmp_path):
     saved = json.loads((tmp_path / "r.json").read_text())
     assert saved == out and saved["speed"] == 1.5
     assert {"machine", "torch_threads", "load_average_at_end", "command"} <= set(saved)
+
+
+# ----------------------------------------------------------------------------- check_arg
+
+def test_check_arg_returns_accepted_values_unchanged():
+    assert utils.check_arg("steps", 5, integer=True, lo=1) == 5
+    assert utils.check_arg("steps", np.int64(5), integer=True, lo=1) == 5  # numpy integers are integers
+    assert utils.check_arg("lr", 1e-3, lo=0.0, lo_open=True) == 1e-3
+    assert utils.check_arg("lr", 2, lo=0.0, lo_open=True) == 2            # an int is a number
+    assert utils.check_arg("lam", 0.0, lo=0.0, hi=1.0) == 0.0             # closed ends are inside
+    assert utils.check_arg("lam", 1.0, lo=0.0, hi=1.0) == 1.0
+    assert utils.check_arg("mode", "act", choices=("act", "none")) == "act"
+    assert utils.check_arg("x", -1e300) == -1e300                         # no bounds: any finite number
+    obj = [1]
+    assert utils.check_arg("obj", obj, choices=([1], [2])) is obj
+
+
+@pytest.mark.parametrize("value, kw, message", [
+    # a bool is refused even where an integer or a number is asked for (True == 1 in Python)
+    (True, dict(integer=True, lo=1), "steps must be a positive integer, got True"),
+    (False, dict(lo=0.0), "steps must be a number >= 0.0, got False"),
+    # a float where an integer is required, even a whole one
+    (2.5, dict(integer=True, lo=1), "steps must be a positive integer, got 2.5"),
+    (3.0, dict(integer=True, lo=1), "steps must be a positive integer, got 3.0"),
+    (-1, dict(integer=True, lo=0), "steps must be a non-negative integer, got -1"),
+    (0, dict(integer=True, lo=1), "steps must be a positive integer, got 0"),
+    (7, dict(integer=True, lo=1, hi=5), "steps must be an integer in [1, 5], got 7"),
+    # out of range, open and closed ends
+    (0.0, dict(lo=0.0, lo_open=True), "steps must be a number > 0.0, got 0.0"),
+    (-0.1, dict(lo=0.0), "steps must be a number >= 0.0, got -0.1"),
+    (1.0, dict(lo=0.0, hi=1.0, hi_open=True), "steps must be a number in [0.0, 1.0), got 1.0"),
+    (0.0, dict(lo=0.0, hi=1.0, lo_open=True), "steps must be a number in (0.0, 1.0], got 0.0"),
+    (1.5, dict(lo=0.0, hi=1.0), "steps must be a number in [0.0, 1.0], got 1.5"),
+    (2.0, dict(hi=1.0, hi_open=True), "steps must be a number < 1.0, got 2.0"),
+    (2.0, dict(hi=1.0), "steps must be a number <= 1.0, got 2.0"),
+    # not finite
+    (float("nan"), dict(), "steps must be a number, got nan"),
+    (float("nan"), dict(lo=0.0, hi=1.0), "steps must be a number in [0.0, 1.0], got nan"),
+    (float("inf"), dict(lo=0.0), "steps must be a number >= 0.0, got inf"),
+    # not a number at all
+    ("0.5", dict(lo=0.0), "steps must be a number >= 0.0, got '0.5'"),
+    (None, dict(integer=True, lo=1), "steps must be a positive integer, got None"),
+])
+def test_check_arg_messages(value, kw, message):
+    with pytest.raises(ValueError) as e:
+        utils.check_arg("steps", value, **kw)
+    assert str(e.value) == message
+
+
+def test_check_arg_bad_choice_lists_the_choices_and_the_hint():
+    with pytest.raises(ValueError) as e:
+        utils.check_arg("normalize", "zscore", choices=("act", "none"))
+    assert str(e.value) == "normalize must be one of 'act', 'none', got 'zscore'"
+    with pytest.raises(ValueError) as e:
+        utils.check_arg("ablation", "z", choices=("a", "b"), what="or None (the full CGM)")
+    assert str(e.value) == "ablation must be one of 'a', 'b' (or None (the full CGM)), got 'z'"
+    with pytest.raises(ValueError) as e:
+        utils.check_arg("sigma", 1.0, lo=0.0, hi=1.0, lo_open=True, hi_open=True, what="0.5 = mean")
+    assert str(e.value) == "sigma must be a number in (0.0, 1.0) (0.5 = mean), got 1.0"

@@ -6,9 +6,9 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from cgm_lite import widgets as W  # noqa: E402
-from cgm_lite.dataset import OfflineDataset  # noqa: E402
-from cgm_lite.value import expectile  # noqa: E402
+from cgm_lite.advantage.expectile import expectile  # noqa: E402
+from cgm_lite.data.dataset import OfflineDataset  # noqa: E402
+from cgm_lite.view import widgets as W  # noqa: E402
 
 
 def noisy_chain(n_episodes=200, length=30, gamma=0.9, noise=1.0, seed=0):
@@ -81,22 +81,31 @@ def test_sigma2_view_moves_from_mean_to_max():
 
 
 def test_widgets_build_and_redraw_without_a_browser():
-    pytest.importorskip("ipywidgets")
+    ipywidgets = pytest.importorskip("ipywidgets")
     ds, v = noisy_chain(n_episodes=20)
     lam = W.lambda_explorer(ds, v, gamma=0.9)
+    assert lam.draws == 0  # building an explorer draws nothing
     fig = lam.draw(**lam.values())
     assert len(fig.axes) == 2
-    before = lam.draws
+    assert lam.draws == 0  # calling draw directly is not a redraw of the output area
+    assert isinstance(lam.widget, ipywidgets.VBox) and lam.draws == 1  # displaying it draws once
     lam.sliders["lam"].value = 0.7  # what dragging the slider does
-    assert lam.draws == before + 1
+    assert lam.draws == 2
+    lam.sliders["episode"].value = 3
+    assert lam.draws == 3 and lam.values() == {"lam": 0.7, "episode": 3}
     ex = W.expectile_explorer(np.random.default_rng(0).normal(size=300))
-    ex.sliders["sigma"].value = 0.9
+    ex.widget
     assert ex.draws == 1
+    ex.sliders["sigma"].value = 0.9
+    assert ex.draws == 2
     s2 = W.sigma2_explorer(np.arange(600.0), np.random.default_rng(0).normal(size=600), n_bins=10,
                            fitted=np.zeros(600))
     assert len(s2.draw(0.9).axes) == 1
-    s2.sliders["sigma2"].value = 0.6
-    assert s2.draws == 1
+    s2.sliders["sigma2"].value = 0.6  # not displayed yet: nothing to redraw
+    assert s2.draws == 0
+    s2.widget
+    s2.sliders["sigma2"].value = 0.7
+    assert s2.draws == 2
 
 
 def test_sigma2_view_bad_input():

@@ -2,8 +2,15 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite.dataset import OfflineDataset
-from cgm_lite.windows import WindowBatch, WindowSampler, episode_starts, returns_to_go
+from cgm_lite.advantage.gae import returns_to_go
+from cgm_lite.data.dataset import OfflineDataset
+from cgm_lite.data.normalizer import ObsNormalizer
+from cgm_lite.mdi.windows import WindowBatch, WindowSampler, episode_starts
+
+
+def rtg(d, gamma=1.0):
+    """The return-to-go column of a dataset (what DT's windows are conditioned on)."""
+    return returns_to_go(d.rewards, d.terminals, d.timeouts, gamma)
 
 
 def toy_dataset(lengths=(3, 5, 2), obs_dim=2, act_dim=1):
@@ -22,10 +29,10 @@ def toy_dataset(lengths=(3, 5, 2), obs_dim=2, act_dim=1):
 
 def test_returns_to_go_known_values():
     d = toy_dataset()
-    np.testing.assert_allclose(returns_to_go(d), [3, 2, 1, 5, 4, 3, 2, 1, 2, 1])
-    np.testing.assert_allclose(returns_to_go(d, gamma=0.5)[:3], [1.75, 1.5, 1.0])
+    np.testing.assert_allclose(rtg(d), [3, 2, 1, 5, 4, 3, 2, 1, 2, 1])
+    np.testing.assert_allclose(rtg(d, gamma=0.5)[:3], [1.75, 1.5, 1.0])
     with pytest.raises(ValueError, match="gamma"):
-        returns_to_go(d, gamma=1.5)
+        rtg(d, gamma=1.5)
 
 
 def test_episode_starts():
@@ -35,7 +42,7 @@ def test_episode_starts():
 def test_windows_are_left_padded_and_stay_in_one_episode():
     d = toy_dataset()
     cond = np.arange(10, dtype=np.float32) * 2
-    s = WindowSampler(d, cond, context=4, normalize_states=False)
+    s = WindowSampler(d, cond, context=4, normalizer=ObsNormalizer.identity(2))
     b = s.windows([0, 2, 6, 9])
     assert isinstance(b, WindowBatch) and len(b) == 4
     assert b.states.shape == (4, 4, 2) and b.actions.shape == (4, 4, 1)
@@ -52,16 +59,22 @@ def test_windows_are_left_padded_and_stay_in_one_episode():
 
 def test_normalisation_and_sampling_are_seeded():
     d = toy_dataset()
-    rtg = returns_to_go(d)
-    s = WindowSampler(d, rtg, context=3, seed=5)
-    obs = d.observations
-    np.testing.assert_allclose(s.state_mean, obs.mean(0))
-    np.testing.assert_allclose(s.state_std, obs.std(0) + 1e-3)
+    cond = rtg(d)
+    s = WindowSampler(d, cond, context=3, seed=5)
+    obs = d.observations.astype(np.float64)
+    np.testing.assert_allclose(s.normalizer.mean.numpy(), obs.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(s.normalizer.scale.numpy(), obs.std(0) + 1e-3, rtol=1e-6)
     b = s.windows([5])
-    np.testing.assert_allclose(b.states[0].numpy(), s.normalize(obs[3:6]), atol=1e-6)
-    first = WindowSampler(d, rtg, context=3, seed=5).sample(16)
-    again = WindowSampler(d, rtg, context=3, seed=5).sample(16)
-    other = WindowSampler(d, rtg, context=3, seed=6).sample(16)
+    by_hand = (obs[3:6] - obs.mean(0)) / (obs.std(0) + 1e-3)  # the dataset's z-scores
+    np.testing.assert_allclose(b.states[0].numpy(), by_hand, atol=1e-5)
+    # a given normaliser is the one used (e.g. the statistics V and c(s) were fitted with)
+    norm = ObsNormalizer(np.array([1.0, 2.0]), np.array([2.0, 4.0]), eps=0.0)
+    given = WindowSampler(d, cond, context=3, normalizer=norm)
+    assert given.normalizer is norm
+    np.testing.assert_allclose(given.windows([5]).states[0].numpy(), (obs[3:6] - [1, 2]) / [2, 4], atol=1e-6)
+    first = WindowSampler(d, cond, context=3, seed=5).sample(16)
+    again = WindowSampler(d, cond, context=3, seed=5).sample(16)
+    other = WindowSampler(d, cond, context=3, seed=6).sample(16)
     assert torch.equal(first.index, again.index) and torch.equal(first.states, again.states)
     assert not torch.equal(first.index, other.index)
     ends = first.index[:, -1]
@@ -90,5 +103,5 @@ def test_bad_input():
         s.windows([10])
     with pytest.raises(ValueError, match="batch_size"):
         s.sample(0)
-    with pytest.raises(ValueError, match="state_mean"):
-        WindowSampler(d, np.zeros(10), state_mean=np.zeros(3), state_std=np.ones(3))
+    with pytest.raises(ValueError, match="the normaliser takes 3 features, the dataset has 2"):
+        WindowSampler(d, np.zeros(10), normalizer=ObsNormalizer.identity(3))

@@ -29,26 +29,15 @@ os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_
 import gymnasium as gym  # noqa: E402
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
-from flax import serialization  # noqa: E402
 from sbx import SAC  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
-from cgm_lite.policies import load_policy, save_policy  # noqa: E402
-from cgm_lite.scores import env_family, normalized_score  # noqa: E402
-from cgm_lite.utils import atomic_write_bytes, atomic_write_json  # noqa: E402
+from cgm_lite.data.policies import load_policy, save_policy  # noqa: E402
+from cgm_lite.data.scores import env_family, normalized_score  # noqa: E402
+from cgm_lite.utils import atomic_write_json  # noqa: E402
+from sac_common import actor_numpy, add_sac_args, check_sac_args, load_resume, refill, save_resume, versions  # noqa: E402  (this folder)
 
 ROOT = Path(__file__).resolve().parents[2]
-
-
-def actor_numpy(model: SAC) -> dict[str, np.ndarray]:
-    """SBX's SquashedGaussianActor: Dense_0, Dense_1 (relu), Dense_2 = mean, Dense_3 = log-std."""
-    p = jax.device_get(model.policy.actor_state.params)["params"]
-    names = [("w0", "b0"), ("w1", "b1"), ("w_mu", "b_mu"), ("w_logstd", "b_logstd")]
-    out = {}
-    for i, (w, b) in enumerate(names):
-        out[w] = np.asarray(p[f"Dense_{i}"]["kernel"], np.float32)
-        out[b] = np.asarray(p[f"Dense_{i}"]["bias"], np.float32)
-    return out
 
 
 def evaluate_snapshot(path: Path, env_id: str, episodes: int, seed: int) -> np.ndarray:
@@ -65,16 +54,6 @@ def evaluate_snapshot(path: Path, env_id: str, episodes: int, seed: int) -> np.n
         alive &= ~(term | trunc)  # finished envs auto-reset; their later rewards are masked out
     envs.close()
     return returns
-
-
-def versions() -> dict:
-    import flax
-    import gymnasium
-    import mujoco
-    import sbx
-    return {"python": platform.python_version(), "sbx": sbx.__version__, "jax": jax.__version__,
-            "flax": flax.__version__, "gymnasium": gymnasium.__version__, "mujoco": mujoco.__version__,
-            "numpy": np.__version__}
 
 
 class Snapshots(BaseCallback):
@@ -127,62 +106,13 @@ def write_snapshot(model: SAC, out: Path, args, rate: float | None) -> None:
           f"(normalised {card['evaluation']['normalized_score']})", flush=True)
 
 
-def _states(model: SAC) -> dict:
-    return {"actor": model.policy.actor_state, "qf": model.policy.qf_state, "ent": model.ent_coef_state,
-            "key": model.key, "policy_key": model.policy.key, "noise_key": model.policy.noise_key}
-
-
-def save_resume(model: SAC, out: Path) -> None:
-    blob = serialization.to_bytes(_states(model))
-    atomic_write_bytes(out / "resume" / "state.msgpack", blob)
-    atomic_write_json(out / "resume" / "counters.json",
-                      {"num_timesteps": int(model.num_timesteps), "n_updates": int(model._n_updates),
-                       "episode_num": int(model._episode_num)})
-
-
-def load_resume(model: SAC, out: Path) -> int:
-    counters = json.loads((out / "resume" / "counters.json").read_text())
-    states = serialization.from_bytes(_states(model), (out / "resume" / "state.msgpack").read_bytes())
-    model.policy.actor_state, model.policy.qf_state = states["actor"], states["qf"]
-    model.ent_coef_state, model.key = states["ent"], states["key"]
-    model.policy.key, model.policy.noise_key = states["policy_key"], states["noise_key"]
-    model.num_timesteps = counters["num_timesteps"]
-    model._n_updates = counters["n_updates"]
-    model._episode_num = counters["episode_num"]
-    return counters["num_timesteps"]
-
-
-def refill(model: SAC, steps: int, seed: int) -> None:
-    """Fill the (empty) replay buffer with ``steps`` transitions of the current stochastic policy."""
-    env = model.get_env()
-    env.seed(seed)
-    obs = env.reset()
-    for _ in range(steps):
-        action, _ = model.predict(obs, deterministic=False)
-        new_obs, rew, done, infos = env.step(action)
-        next_obs = new_obs.copy()
-        for i, d in enumerate(done):
-            if d and infos[i].get("terminal_observation") is not None:
-                next_obs[i] = infos[i]["terminal_observation"]
-        model.replay_buffer.add(obs, next_obs, action, rew, done, infos)
-        obs = new_obs
-    model._last_obs = obs
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--env", required=True, choices=["Hopper-v5", "HalfCheetah-v5", "Walker2d-v5"])
-    ap.add_argument("--total-steps", type=int, required=True, help="train until this many env steps")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--snapshot-every", type=int, default=25_000)
-    ap.add_argument("--eval-episodes", type=int, default=10)
-    ap.add_argument("--learning-starts", type=int, default=10_000)
-    ap.add_argument("--refill", type=int, default=10_000, help="policy steps to refill the buffer on resume")
-    ap.add_argument("--buffer-size", type=int, default=1_000_000)
+    add_sac_args(ap, snapshot_every=25_000)
     ap.add_argument("--out", type=Path, default=None, help="default data/policies/<env family>")
     args = ap.parse_args(argv)
-    if args.total_steps <= 0 or args.snapshot_every <= 0 or args.eval_episodes < 10:
-        ap.error("--total-steps and --snapshot-every must be > 0 and --eval-episodes >= 10")
+    check_sac_args(ap, args)
     out = args.out or ROOT / "data" / "policies" / env_family(args.env)
     out.mkdir(parents=True, exist_ok=True)
 

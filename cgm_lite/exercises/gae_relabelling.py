@@ -1,0 +1,112 @@
+"""Notebook 03 (GAE relabelling): the crossing-trajectories toy dataset, and the exercise checker.
+
+The toy is a deterministic graph whose values can be computed exactly (``tabular_expectile_values``),
+so a student sees at a glance what return-to-go and advantage labels do at a crossing:
+
+    Y1 - Y2 - Y3                 trajectory 1:  S -> X -> PIT          (short way in, bad ending)
+    |           \\                 trajectory 2:  S -> Y1 -> Y2 -> Y3 -> X -> GOAL   (detour, good ending)
+    S ---------- X ---- GOAL
+                 |               every step costs -1; GOAL pays +10, PIT -10; both are terminal.
+                PIT
+
+The best behaviour, S -> X -> GOAL, is in neither trajectory: it stitches the first step of trajectory 1
+to the end of trajectory 2. Return-to-go labels that first step with trajectory 1's bad ending.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cgm_lite.advantage.gae import gae
+from cgm_lite.advantage.value import tabular_expectile_values
+from cgm_lite.data.dataset import OfflineDataset
+
+# ----------------------------------------------------------------------------- the toy
+
+STATES = {"S": (0.0, 0.0), "Y1": (0.0, 1.0), "Y2": (1.0, 1.5), "Y3": (2.0, 1.0), "X": (2.0, 0.0),
+          "GOAL": (3.0, 0.0), "PIT": (2.0, -1.0)}
+TRAJECTORIES = (
+    [("S", "X", -1.0), ("X", "PIT", -10.0)],
+    [("S", "Y1", -1.0), ("Y1", "Y2", -1.0), ("Y2", "Y3", -1.0), ("Y3", "X", -1.0), ("X", "GOAL", 10.0)],
+)
+
+
+@dataclass
+class CrossingToy:
+    dataset: OfflineDataset
+    names: list[str]  # state name of each state id
+    coords: np.ndarray  # (n_states, 2): the observation of each state
+    state: np.ndarray  # (N,) state id of s_t
+    next_state: np.ndarray  # (N,) state id of s'_t
+    trajectory: np.ndarray  # (N,) which trajectory (0 or 1) each transition belongs to
+
+    def values(self, sigma: float, gamma: float = 0.99) -> np.ndarray:
+        """Exact V per state id: the fixed point of Eq. 4 on this graph."""
+        d = self.dataset
+        return tabular_expectile_values(self.state, self.next_state, d.rewards, d.terminals,
+                                        len(self.names), sigma, gamma)
+
+    def value_fn(self, sigma: float, gamma: float = 0.99):
+        """A value function on raw observations (the state's coordinates), for ``relabel``."""
+        v = self.values(sigma, gamma)
+
+        def fn(obs):
+            obs = np.asarray(obs, np.float64)
+            dist = ((obs[:, None, :] - self.coords[None]) ** 2).sum(-1)
+            return v[np.argmin(dist, axis=1)]
+        return fn
+
+    def label(self, t: int) -> str:
+        """'S -> X' for transition t."""
+        return f"{self.names[self.state[t]]} -> {self.names[self.next_state[t]]}"
+
+
+def crossing_toy() -> CrossingToy:
+    """The two crossing trajectories above as an OfflineDataset (observations = 2-D positions)."""
+    names = list(STATES)
+    coords = np.array([STATES[k] for k in names], dtype=np.float64)
+    rows = [(names.index(a), names.index(b), r, k) for k, traj in enumerate(TRAJECTORIES) for a, b, r in traj]
+    s, s2, r, traj = (np.array(c) for c in zip(*rows))
+    obs, nxt = coords[s].astype(np.float32), coords[s2].astype(np.float32)
+    ends = np.r_[traj[1:] != traj[:-1], True]
+    ds = OfflineDataset(observations=obs, actions=nxt - obs, rewards=r, next_observations=nxt,
+                        terminals=ends, timeouts=np.zeros(len(r), bool), name="crossing-toy")
+    return CrossingToy(ds, names, coords, s.astype(np.int64), s2.astype(np.int64), traj.astype(np.int64))
+
+
+def toy_advantages(toy: CrossingToy, lam: float, sigma: float = 0.99, gamma: float = 0.99) -> np.ndarray:
+    v = toy.values(sigma, gamma)
+    d = toy.dataset
+    return gae(d.rewards, v[toy.state], v[toy.next_state], d.terminals, d.timeouts, gamma, lam)
+
+
+# ----------------------------------------------------------------------------- the exercise
+
+
+def stitching_lambda(toy: CrossingToy | None = None, sigma: float = 0.99, gamma: float = 0.99) -> float:
+    """The largest lambda at which the AE label still prefers S -> X (the short way) over S -> Y1 (the
+    detour) at S: above it the label looks far enough into trajectory 1's own bad ending to lose the
+    stitch. Found by bisection to 1e-9."""
+    toy = toy or crossing_toy()
+    right = next(t for t in range(len(toy.state)) if toy.label(t) == "S -> X")
+    up = next(t for t in range(len(toy.state)) if toy.label(t) == "S -> Y1")
+    gap = lambda lam: (lambda a: a[right] - a[up])(toy_advantages(toy, lam, sigma, gamma))  # noqa: E731
+    lo, hi = 0.0, 1.0
+    if gap(lo) <= 0 or gap(hi) > 0:
+        raise ValueError("the labels do not cross between lambda = 0 and lambda = 1 for these settings")
+    while hi - lo > 1e-9:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if gap(mid) > 0 else (lo, mid)
+    return lo
+
+
+def check_stitching_lambda(answer: float, sigma: float = 0.99, gamma: float = 0.99) -> None:
+    expected = stitching_lambda(sigma=sigma, gamma=gamma)
+    if not abs(answer - expected) <= 1e-3:
+        hint = ("compute the AE labels of 'S -> X' and 'S -> Y1' for a lambda, and bisect on lambda for "
+                "the point where they are equal")
+        raise AssertionError(f"not quite: you found {answer:.4f}; {hint}")
+    print(f"Correct: lambda* = {expected:.4f}. Below it the advantage label stitches S -> X to the good "
+          "ending of the other trajectory; above it the label leans on its own trajectory's future, "
+          "like return-to-go. ACT uses lambda = 0 on MuJoCo.")

@@ -1,0 +1,155 @@
+"""The training loop of the MDI stage: AdamW, linear warm-up, grad clipping, bf16, checkpoints, exact resume.
+
+    cfg = preset("lesson")
+    model = CGM(cfg.model.sized(obs_dim, act_dim))
+    sampler = WindowSampler(dataset, cond=ae.advantages, context=20)
+    result = train(model, sampler, cfg.train, seed=0, out_dir="runs/cgm")
+
+Every ``checkpoint_every`` updates (and on Ctrl-C, and at the end) ``out_dir/checkpoint.pt`` is written
+atomically with everything a resume needs: model and optimiser weights, the warm-up schedule, the
+sampler's numpy RNG and torch's RNG (dropout). Calling ``train`` again on the same ``out_dir`` continues
+from there, and ends with exactly the weights of an uninterrupted run with the same seed.
+``extra`` (a dict of tensors / numbers / strings) is stored alongside: the rollout stage keeps there
+what it needs at test time (state statistics, the predictor, the return target).
+"""
+from __future__ import annotations
+
+import io
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from cgm_lite.config import TrainConfig
+from cgm_lite.utils import atomic_write_bytes
+
+CHECKPOINT_FORMAT = "cgm_lite-checkpoint-2"  # 2: RunConfig, one normaliser, the predictor as a blob
+
+
+def make_optimizer(model: torch.nn.Module, cfg: TrainConfig):
+    """AdamW with the paper's betas and weight decay, and a linear warm-up to ``cfg.lr``."""
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
+    warm = max(cfg.warmup_steps, 1)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / warm))
+    return opt, sched
+
+
+def save_checkpoint(path: str | Path, model, opt, sched, sampler, step: int, cfg: TrainConfig, seed: int,
+                    losses: list[float], extra: dict | None = None) -> Path:
+    """Write a resumable checkpoint atomically (loadable with ``torch.load(weights_only=True)``)."""
+    state = {"format": CHECKPOINT_FORMAT, "step": int(step), "train_config": asdict(cfg), "seed": int(seed),
+             "model_class": type(model).__name__,
+             "model_config": model.cfg.to_dict() if hasattr(model, "cfg") else {},
+             "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
+             "rng": {"numpy": sampler.rng.bit_generator.state, "torch": torch.get_rng_state()},
+             "losses": [float(x) for x in losses], "extra": extra or {}}
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    atomic_write_bytes(path, buf.getvalue())
+    return Path(path)
+
+
+def load_checkpoint(path: str | Path) -> dict:
+    """Read a checkpoint safely; a missing, truncated or foreign file raises a clear ValueError."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no checkpoint at {path}")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # truncated zip, not a torch file, unsafe pickle...
+        raise ValueError(f"{path} is not a readable cgm_lite checkpoint ({type(e).__name__}: "
+                         f"{str(e).splitlines()[0][:200]})") from e
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a cgm_lite checkpoint (format "
+                         f"{state.get('format') if isinstance(state, dict) else type(state).__name__!r}, "
+                         f"expected {CHECKPOINT_FORMAT!r})")
+    return state
+
+
+def check_compatible(state: dict, model, what: str = "checkpoint") -> None:
+    """Raise ValueError listing what differs between a checkpoint's model and ``model``."""
+    diffs = []
+    if state["model_class"] != type(model).__name__:
+        diffs.append(f"model class {state['model_class']} != {type(model).__name__}")
+    mine = model.cfg.to_dict() if hasattr(model, "cfg") else {}
+    for k in sorted(set(mine) | set(state["model_config"])):
+        if mine.get(k) != state["model_config"].get(k):
+            diffs.append(f"{k}: {state['model_config'].get(k)!r} in the {what}, {mine.get(k)!r} here")
+    if diffs:
+        raise ValueError(f"the {what} was made for another model: " + "; ".join(diffs))
+
+
+@dataclass
+class TrainResult:
+    steps: int
+    losses: list[float]
+    seconds: float
+    checkpoint: Path | None
+
+
+def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_dir: str | Path | None = None,
+          resume: bool = True, progress: bool = True, extra: dict | None = None,
+          stop_after: int | None = None) -> TrainResult:
+    """Minimise ``model.loss(batch)`` (Eq. 16 for CGM) over windows drawn by ``sampler``.
+
+    ``out_dir``: where ``checkpoint.pt`` lives (None: no checkpoints). ``resume``: continue from an
+    existing checkpoint there (its model must match ``model``). ``stop_after``: stop after this many
+    updates of *this call* (as an interruption would), keeping the checkpoint: used by the tests.
+    """
+    if not isinstance(cfg, TrainConfig):
+        raise ValueError(f"cfg must be a TrainConfig, got {type(cfg).__name__}")
+    torch.manual_seed(seed)
+    sampler.rng = np.random.default_rng(seed)
+    opt, sched = make_optimizer(model, cfg)
+    step, losses = 0, []
+    ckpt = Path(out_dir) / "checkpoint.pt" if out_dir is not None else None
+    if ckpt is not None and ckpt.exists():
+        if not resume:
+            raise ValueError(f"{ckpt} exists: pass resume=True to continue it or choose another out_dir "
+                             "(nothing is overwritten)")
+        state = load_checkpoint(ckpt)
+        check_compatible(state, model)
+        if state.get("seed", seed) != seed:
+            raise ValueError(f"{ckpt} was trained with seed {state['seed']}, not {seed}: resume it with "
+                             "the same seed or choose another out_dir (nothing is overwritten)")
+        model.load_state_dict(state["model"])
+        opt.load_state_dict(state["optimizer"])
+        sched.load_state_dict(state["scheduler"])
+        sampler.rng.bit_generator.state = state["rng"]["numpy"]
+        torch.set_rng_state(state["rng"]["torch"])
+        step, losses = state["step"], list(state["losses"])
+    model.train()
+    t0, done_here = time.time(), 0
+    bar = tqdm(total=cfg.steps, initial=step, desc=f"training {type(model).__name__}", disable=not progress)
+    save = lambda: ckpt and save_checkpoint(ckpt, model, opt, sched, sampler, step, cfg, seed,  # noqa
+                                            losses, extra)
+    try:
+        while step < cfg.steps and (stop_after is None or done_here < stop_after):
+            batch = sampler.sample(cfg.batch_size)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+                loss = model.loss(batch)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            sched.step()
+            step, done_here = step + 1, done_here + 1
+            losses.append(float(loss.detach()))
+            bar.update(1)
+            if step % cfg.log_every == 0:
+                bar.set_postfix(loss=f"{np.mean(losses[-cfg.log_every:]):.4f}")
+            if step % cfg.checkpoint_every == 0:
+                save()
+    except KeyboardInterrupt:
+        save()
+        bar.close()
+        print(f"interrupted at step {step}; checkpoint saved to {ckpt} (run again to resume)"
+              if ckpt else f"interrupted at step {step} (no out_dir: nothing saved)")
+        raise
+    bar.close()
+    save()
+    model.eval()
+    return TrainResult(step, losses, time.time() - t0, ckpt)
