@@ -148,6 +148,71 @@ class MDIConfig:
 
 
 @dataclass(frozen=True)
+class MLPConfig:
+    """The MLP agents (BC, RvS, IQL, CQL): every network is an MLP on z-scored states (CORL's sizes)."""
+    obs_dim: int = 0                    # observation size (0 = not known yet; see sized())
+    act_dim: int = 0                    # action size (0 = not known yet)
+    hidden: int = 256                   # width of the hidden layers (CORL: 256)
+    n_layers: int = 2                   # hidden layers of every network (CORL: 2)
+    dropout: float = 0.0                # dropout after each hidden layer of the policy
+
+    def __post_init__(self):
+        for name in ("obs_dim", "act_dim"):
+            check_arg(name, getattr(self, name), integer=True, lo=0)
+        check_arg("hidden", self.hidden, integer=True, lo=1)
+        check_arg("n_layers", self.n_layers, integer=True, lo=1)
+        check_arg("dropout", self.dropout, lo=0.0, hi=1.0, hi_open=True)
+
+    def sized(self, obs_dim: int, act_dim: int, **overrides) -> "MLPConfig":
+        return replace(self, obs_dim=obs_dim, act_dim=act_dim, **overrides)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class IQLConfig:
+    """Implicit Q-Learning (Kostrikov et al. 2022), its MuJoCo settings (CORL's hopper configs)."""
+    expectile: float = 0.7              # IQL's tau: the expectile of Q(s, a) that V(s) fits (same loss as Eq. 4)
+    beta: float = 3.0                   # inverse temperature of the advantage weights exp(beta * (Q - V))
+    max_weight: float = 100.0           # the weights are clipped here
+    gamma: float = 0.99                 # discount
+    tau: float = 5e-3                   # Polyak rate of the target Q networks
+    reward_scale: float | str = "act"   # rewards x this: "act" = 1000 / (max - min episode return) (IQL's)
+
+    def __post_init__(self):
+        if self.reward_scale != "act":
+            check_arg("reward_scale", self.reward_scale, lo=0.0, lo_open=True, what="or 'act'")
+        check_arg("expectile", self.expectile, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+        check_arg("beta", self.beta, lo=0.0)
+        check_arg("max_weight", self.max_weight, lo=0.0, lo_open=True)
+        check_arg("gamma", self.gamma, lo=0.0, hi=1.0, lo_open=True)
+        check_arg("tau", self.tau, lo=0.0, hi=1.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class CQLConfig:
+    """Conservative Q-Learning, CQL(H) for continuous actions (Kumar et al. 2020), CORL's MuJoCo settings."""
+    alpha: float = 10.0                 # weight of the conservative penalty (CORL's hopper configs: 10)
+    n_actions: int = 10                 # actions sampled per state for the log-sum-exp (random, policy at s, s')
+    temperature: float = 1.0            # temperature of the log-sum-exp
+    gamma: float = 0.99                 # discount
+    tau: float = 5e-3                   # Polyak rate of the target Q networks
+    policy_lr_scale: float = 0.1        # the actor's (and entropy's) learning rate = train.lr x this (3e-5 / 3e-4)
+    reward_scale: float | str = 1.0     # rewards x this ("act" = 1000 / (max - min episode return)); CORL: raw
+
+    def __post_init__(self):
+        if self.reward_scale != "act":
+            check_arg("reward_scale", self.reward_scale, lo=0.0, lo_open=True, what="or 'act'")
+        check_arg("alpha", self.alpha, lo=0.0)
+        check_arg("n_actions", self.n_actions, integer=True, lo=1)
+        check_arg("temperature", self.temperature, lo=0.0, lo_open=True)
+        check_arg("gamma", self.gamma, lo=0.0, hi=1.0, lo_open=True)
+        check_arg("tau", self.tau, lo=0.0, hi=1.0, lo_open=True)
+        check_arg("policy_lr_scale", self.policy_lr_scale, lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """The training loop of the sequence models: AdamW, linear warm-up, clipping (the paper's settings)."""
     steps: int = 300_000                # updates (the paper: 300k or 500k)
@@ -156,7 +221,7 @@ class TrainConfig:
     warmup_steps: int = 10_000          # linear warm-up from lr / warmup_steps to lr
     weight_decay: float = 1e-4          # AdamW weight decay
     betas: tuple[float, float] = (0.9, 0.999)  # AdamW betas
-    grad_clip: float = 0.25             # gradient-norm clip
+    grad_clip: float | None = 0.25      # gradient-norm clip (None: no clipping)
     bf16: bool = False                  # bf16 autocast on the CPU (faster updates here)
     checkpoint_every: int = 1_000       # updates between resumable checkpoints
     log_every: int = 100                # updates between loss reports on the progress bar
@@ -166,7 +231,8 @@ class TrainConfig:
             check_arg(name, getattr(self, name), integer=True, lo=1)
         check_arg("warmup_steps", self.warmup_steps, integer=True, lo=0)
         check_arg("lr", self.lr, lo=0.0, lo_open=True)
-        check_arg("grad_clip", self.grad_clip, lo=0.0, lo_open=True)
+        if self.grad_clip is not None:
+            check_arg("grad_clip", self.grad_clip, lo=0.0, lo_open=True, what="or None")
         check_arg("weight_decay", self.weight_decay, lo=0.0)
         if len(tuple(self.betas)) != 2:
             raise ValueError(f"betas must be two numbers in [0, 1), got {self.betas!r}")
@@ -183,10 +249,20 @@ class RunConfig:
     gae: GAEConfig = field(default_factory=GAEConfig)
     predictor: PredictorConfig = field(default_factory=PredictorConfig)
     model: MDIConfig = field(default_factory=MDIConfig)
+    mlp: MLPConfig = field(default_factory=MLPConfig)
+    iql: IQLConfig = field(default_factory=IQLConfig)
+    cql: CQLConfig = field(default_factory=CQLConfig)
     train: TrainConfig = field(default_factory=TrainConfig)
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RunConfig":
+        """The inverse of :meth:`to_dict` (what a checkpoint stores)."""
+        hints = {"value": ValueConfig, "gae": GAEConfig, "predictor": PredictorConfig, "model": MDIConfig,
+                 "mlp": MLPConfig, "iql": IQLConfig, "cql": CQLConfig, "train": TrainConfig}
+        return cls(preset=d.get("preset", "paper"), **{k: hints[k](**d[k]) for k in STAGES if k in d})
 
     def override(self, changes: dict[str, dict]) -> "RunConfig":
         """A copy with ``{"train": {"steps": 100}, ...}`` applied (unknown names raise ValueError)."""
@@ -201,7 +277,7 @@ class RunConfig:
         return replace(self, **parts)
 
 
-STAGES = ("value", "gae", "predictor", "model", "train")
+STAGES = ("value", "gae", "predictor", "model", "mlp", "iql", "cql", "train")
 
 PRESETS: dict[str, RunConfig] = {
     # the published settings (every default above)
@@ -219,7 +295,27 @@ PRESETS: dict[str, RunConfig] = {
 }
 
 
-def preset(name: str) -> RunConfig:
-    """The RunConfig of a named preset ("lesson" or "paper")."""
+# The training recipe of the MLP agents (CORL's BC, IQL, CQL): Adam at 3e-4, batches of 256 transitions,
+# no warm-up, no weight decay, no clipping (the sequence models' clip of 0.25 starves an MLP).
+MLP_TRAIN = {"batch_size": 256, "lr": 3e-4, "warmup_steps": 0, "weight_decay": 0.0, "grad_clip": None}
+
+# Each algorithm's published recipe where it differs from a preset (applied on top of the preset; the
+# flags a user gives come last). Sizes stay the preset's at "lesson", so that algorithms compare at one
+# scale; at "paper" they are the published ones.
+RECIPES: dict[str, dict[str, dict[str, dict]]] = {
+    # Decision Transformer (Chen et al. 2021), MuJoCo: 3 layers, 1 head, 128 wide; the paper's optimiser
+    "dt": {"paper": {"model": {"n_layers": 3, "n_heads": 1}}},
+    "bc": {"lesson": {"train": MLP_TRAIN}, "paper": {"train": MLP_TRAIN | {"steps": 1_000_000}}},
+    # RvS-R (Emmons et al. 2022): 2 x 1024, lr 1e-3, batches of 16384 at full size
+    "rvs": {"lesson": {"train": MLP_TRAIN},
+            "paper": {"mlp": {"hidden": 1024}, "train": MLP_TRAIN | {"lr": 1e-3, "batch_size": 16384}}},
+    "iql": {"lesson": {"train": MLP_TRAIN}, "paper": {"train": MLP_TRAIN | {"steps": 1_000_000}}},
+    "cql": {"lesson": {"train": MLP_TRAIN}, "paper": {"train": MLP_TRAIN | {"steps": 1_000_000}}},
+}
+
+
+def preset(name: str, algo: str | None = None) -> RunConfig:
+    """The RunConfig of a named preset ("lesson" or "paper"), with ``algo``'s recipe applied if given."""
     check_arg("preset", name, choices=tuple(PRESETS))
-    return PRESETS[name]
+    cfg = PRESETS[name]
+    return cfg.override(RECIPES.get(algo, {}).get(name, {})) if algo else cfg

@@ -8,10 +8,12 @@ import platform
 import random
 import sys
 import tempfile
+import time
 from numbers import Integral, Real
 from pathlib import Path
 
 import numpy as np
+from tqdm.auto import tqdm
 
 
 def check_arg(name: str, value, *, integer: bool = False, lo=None, hi=None, lo_open: bool = False,
@@ -93,3 +95,38 @@ def write_result(path: str | Path, result: dict) -> dict:
     atomic_write_json(path, result)
     print(result)
     return result
+
+
+class LineProgress:
+    """Progress for a log file or CI: one line every ``every`` percent, instead of a redrawn bar."""
+
+    def __init__(self, total: int, initial: int = 0, desc: str = "", every: float = 5.0, file=None):
+        self.total, self.n, self.desc, self.every = total, initial, desc, every
+        self.file = file or sys.stderr
+        self.t0, self.n0, self.postfix, self._next = time.time(), initial, "", 0.0
+        self._next = self._mark(initial)
+
+    def _mark(self, n: int) -> float:
+        return (int(100 * n / max(self.total, 1) / self.every) + 1) * self.every
+
+    def update(self, k: int = 1) -> None:
+        self.n += k
+        if 100 * self.n / max(self.total, 1) >= self._next or self.n >= self.total:
+            rate = (self.n - self.n0) / max(time.time() - self.t0, 1e-9)
+            left = (self.total - self.n) / rate if rate > 0 else float("nan")
+            print(f"{self.desc}: {self.n}/{self.total} ({100 * self.n / max(self.total, 1):.0f}%), "
+                  f"{rate:.1f}/s, {left / 60:.1f} min left{self.postfix}", file=self.file, flush=True)
+            self._next = self._mark(self.n)
+
+    def set_postfix(self, **kw) -> None:
+        self.postfix = "".join(f", {k}={v}" for k, v in kw.items())
+
+    def close(self) -> None:
+        pass
+
+
+def progress_bar(total: int, initial: int = 0, desc: str = "", disable: bool = False):
+    """A tqdm bar on a terminal (or in a notebook); :class:`LineProgress` when stderr is a file or a pipe."""
+    if disable or sys.stderr.isatty() or "ipykernel" in sys.modules:
+        return tqdm(total=total, initial=initial, desc=desc, disable=disable, mininterval=0.5)
+    return LineProgress(total, initial, desc)

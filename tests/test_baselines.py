@@ -1,11 +1,15 @@
+"""The baselines: Decision Transformer (windows) and behaviour cloning (an MLP on transitions)."""
 import numpy as np
 import pytest
 import torch
 
-from cgm_lite.agents.bc import BCPolicy
+from cgm_lite.agents.bc import BCPolicy, check_mlp_sized
 from cgm_lite.agents.dt import DecisionTransformer
-from cgm_lite.config import MDIConfig
+from cgm_lite.config import MDIConfig, MLPConfig, TrainConfig
+from cgm_lite.data.transitions import TransitionSampler
+from cgm_lite.experiments.train import make_optimizer, update_step
 from cgm_lite.mdi.windows import WindowBatch
+from tests.toys import mlp_cfg, state_dicts_equal, toy_dataset, transition_batch
 
 OBS, ACT, K = 4, 2, 6
 
@@ -63,40 +67,96 @@ def test_dt_padding_and_timestep_limit():
         dt(**{**x, "cond": None})
 
 
-def test_bc_shapes_loss_and_bad_input():
-    torch.manual_seed(2)
-    bc = BCPolicy(cfg(), hidden=32)
-    x = inputs()
-    assert bc(x["states"]).shape == (2, K, ACT)
-    assert bc(x["states"][:, 0]).shape == (2, ACT)
-    np.testing.assert_allclose(bc.eval()(x["states"])[:, 3].detach().numpy(),     # one step at a time
-                               bc(x["states"][:, 3]).detach().numpy(), atol=1e-12)
-    mask = torch.ones(2, K, dtype=torch.bool)
-    mask[0, :3] = False
-    batch = WindowBatch(states=x["states"], actions=x["actions"].clamp(-1, 1), cond=x["cond"], mask=mask,
-                        timesteps=x["timesteps"], index=torch.zeros(2, K, dtype=torch.long))
-    loss = bc.train().loss(batch)
-    loss.backward()
-    assert torch.isfinite(loss) and all(p.grad is not None for p in bc.parameters())
-    with pytest.raises(ValueError, match="states"):
-        bc(torch.zeros(2, OBS + 1))
-    with pytest.raises(ValueError, match="hidden"):
-        BCPolicy(cfg(), hidden=0)
-
-
-def test_training_step_lowers_the_loss():
-    """A few Adam steps on one fixed batch reduce Eq. 16 for both sequence baselines and BC."""
+def test_dt_training_step_lowers_the_loss():
+    """A few Adam steps on one fixed batch reduce Eq. 16."""
     x = inputs(B=4)
     batch = WindowBatch(states=x["states"], actions=torch.tanh(x["actions"]), cond=x["cond"],
                         mask=torch.ones(4, K, dtype=torch.bool), timesteps=x["timesteps"],
                         index=torch.zeros(4, K, dtype=torch.long))
-    for cls in (DecisionTransformer, BCPolicy):
-        torch.manual_seed(3)
-        model = cls(cfg(dropout=0.0))
-        opt = torch.optim.Adam(model.parameters(), lr=3e-3)
-        first = model.loss(batch).item()
-        for _ in range(15):
-            opt.zero_grad()
-            model.loss(batch).backward()
-            opt.step()
-        assert model.loss(batch).item() < 0.5 * first, cls.__name__
+    torch.manual_seed(3)
+    model = DecisionTransformer(cfg(dropout=0.0))
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    first = model.loss(batch).item()
+    for _ in range(15):
+        opt.zero_grad()
+        model.loss(batch).backward()
+        opt.step()
+    assert model.loss(batch).item() < 0.5 * first
+
+
+# ----------------------------------------------------------------------------- behaviour cloning
+
+def test_bc_shapes_structure_and_act():
+    torch.manual_seed(2)
+    bc = BCPolicy(mlp_cfg(hidden=32, n_layers=3, obs_dim=OBS, act_dim=ACT))
+    linears = [m for m in bc.net if isinstance(m, torch.nn.Linear)]
+    assert [(m.in_features, m.out_features) for m in linears] == [(OBS, 32), (32, 32), (32, 32), (32, ACT)]
+    assert isinstance(bc.net[-1], torch.nn.Tanh)
+    s = torch.randn(7, OBS)
+    out = bc(s)
+    assert out.shape == (7, ACT) and (out.abs() < 1).all()
+    assert bc(torch.randn(2, 3, OBS)).shape == (2, 3, ACT)
+    # act ignores the conditioning: any cond gives pi(s)
+    assert torch.equal(bc.act(s, torch.full((7,), 5.0)), out) and torch.equal(bc.act(s), out)
+
+
+def test_bc_forward_and_loss_by_hand():
+    """pi(s) = tanh(W2 relu(W1 s + b1) + b2) with numpy, and the loss = mean of (pi(s) - a)^2."""
+    torch.manual_seed(4)
+    bc = BCPolicy(mlp_cfg(hidden=6, n_layers=1, obs_dim=OBS, act_dim=ACT))
+    batch = transition_batch(5, OBS, ACT)
+    W1, b1 = bc.net[0].weight.detach().numpy(), bc.net[0].bias.detach().numpy()
+    W2, b2 = bc.net[2].weight.detach().numpy(), bc.net[2].bias.detach().numpy()
+    s, a = batch.states.numpy(), batch.actions.numpy()
+    pi = np.tanh(np.maximum(s @ W1.T + b1, 0) @ W2.T + b2)
+    np.testing.assert_allclose(bc(batch.states).detach().numpy(), pi, rtol=1e-12, atol=1e-12)
+    assert bc.loss(batch).item() == pytest.approx(np.mean((pi - a) ** 2), rel=1e-12)
+
+
+def test_bc_bad_input():
+    bc = BCPolicy(mlp_cfg(obs_dim=OBS, act_dim=ACT))
+    with pytest.raises(ValueError, match=r"states must be a tensor \(\.\.\., obs_dim=4\)"):
+        bc(torch.zeros(2, OBS + 1))
+    with pytest.raises(ValueError, match="states must be a tensor"):
+        bc(np.zeros((2, OBS)))
+    with pytest.raises(ValueError, match="cfg must be an MLPConfig, got MDIConfig"):
+        BCPolicy(cfg())
+    with pytest.raises(ValueError, match=r"obs_dim=0, act_dim=0: give the data's sizes with cfg.sized"):
+        BCPolicy(MLPConfig())
+    with pytest.raises(ValueError, match="obs_dim=4, act_dim=0"):
+        check_mlp_sized(MLPConfig(obs_dim=4))
+    with pytest.raises(ValueError, match="hidden must be a positive integer"):
+        MLPConfig(hidden=0)
+    with pytest.raises(ValueError, match="n_layers must be a positive integer"):
+        MLPConfig(n_layers=0)
+    with pytest.raises(ValueError, match=r"dropout must be a number in \[0.0, 1.0\)"):
+        MLPConfig(dropout=1.0)
+
+
+def _bc_run(seed, steps=5, ds=None):
+    torch.manual_seed(seed)
+    bc = BCPolicy(mlp_cfg(obs_dim=5, act_dim=2)).float()  # the sampler's float32
+    sampler = TransitionSampler(ds if ds is not None else toy_dataset(200), seed=seed)
+    tcfg = TrainConfig(lr=1e-3, warmup_steps=0, grad_clip=None)
+    opt, sched = make_optimizer(bc, tcfg)
+    for _ in range(steps):
+        update_step(bc, sampler.sample(16), opt, sched, tcfg)
+    return bc
+
+
+def test_bc_is_deterministic_under_a_seed():
+    ds = toy_dataset(200)
+    assert state_dicts_equal(_bc_run(0, ds=ds), _bc_run(0, ds=ds))
+    assert not state_dicts_equal(_bc_run(0, ds=ds), _bc_run(1, ds=ds))
+
+
+def test_bc_updates_lower_the_loss_on_a_fixed_batch():
+    torch.manual_seed(3)
+    bc = BCPolicy(mlp_cfg(hidden=32, obs_dim=OBS, act_dim=ACT))
+    batch = transition_batch(16, OBS, ACT)
+    tcfg = TrainConfig(lr=3e-3, warmup_steps=0, grad_clip=None, weight_decay=0.0)
+    opt, sched = make_optimizer(bc, tcfg)
+    first = bc.loss(batch).item()
+    for _ in range(30):
+        update_step(bc, batch, opt, sched, tcfg)
+    assert bc.loss(batch).item() < 0.3 * first

@@ -1,5 +1,7 @@
-"""Command-line flags built from the config dataclasses: help = the field's comment, aliases, changes."""
+"""The command line: one command's module and arguments at a time, flags built from the config dataclasses
+(help = the field's comment), aliases, changes, the training command's recipe and learning curve."""
 import dataclasses
+import json
 import os
 import re
 import subprocess
@@ -9,12 +11,16 @@ from pathlib import Path
 import pytest
 
 import cgm_lite.cli
+import cgm_lite.cli.agents
 from cgm_lite import config as C
 from cgm_lite.cli.flags import config_changes, field_comments
-from cgm_lite.config import GAEConfig, MDIConfig, PredictorConfig, TrainConfig, ValueConfig, preset
+from cgm_lite.config import (CQLConfig, GAEConfig, IQLConfig, MDIConfig, MLPConfig, PredictorConfig, TrainConfig,
+                             ValueConfig, preset)
+from cgm_lite.experiments.train import TrainResult
 
 CONFIG_SOURCE = Path(C.__file__).read_text()
-CLASSES = (ValueConfig, GAEConfig, PredictorConfig, MDIConfig, TrainConfig)
+CLASSES = (ValueConfig, GAEConfig, PredictorConfig, MDIConfig, MLPConfig, IQLConfig, CQLConfig, TrainConfig)
+SIZED = {"model": ("obs_dim", "act_dim", "conditioning", "cond_scale")}  # set by the data and --algo
 
 
 def comments_in_source(cls) -> dict[str, str]:
@@ -28,9 +34,9 @@ def comments_in_source(cls) -> dict[str, str]:
     return out
 
 
-def parse(*flags):
-    return cgm_lite.cli.build_parser().parse_args(["train", "--dataset", "hopper-medium-replay",
-                                                   "--algo", "cgm", *flags])
+def parse(*flags, algo="cgm"):
+    argv = ["train", "--dataset", "hopper-medium-replay", "--algo", algo, *flags]
+    return cgm_lite.cli.build_parser(argv).parse_args(argv)
 
 
 def test_field_comments_are_the_comments_in_config_py():
@@ -53,6 +59,11 @@ def test_train_help_lists_the_flags_with_their_comments():
     assert f"--train.steps STEPS, --steps STEPS {field_comments(TrainConfig)['steps']}" in text
     assert f"--gae.lam LAM, --lam LAM {field_comments(GAEConfig)['lam']}" in text
     assert "--train.bf16, --no-train.bf16, --bf16, --no-bf16" in text
+    assert f"--iql.expectile EXPECTILE {field_comments(IQLConfig)['expectile']}" in text
+    assert f"--cql.policy_lr_scale POLICY_LR_SCALE {field_comments(CQLConfig)['policy_lr_scale']}" in text
+    assert "--eval-every EVAL_EVERY evaluate every N updates" in text
+    for algo in ("cgm", "cgm-noae", "dt", "act", "bc", "rvs", "iql", "cql"):
+        assert algo in text
     # the sizes the data and --algo set are not flags
     for name in ("obs_dim", "act_dim", "conditioning", "cond_scale"):
         assert f"--model.{name}" not in text
@@ -61,14 +72,34 @@ def test_train_help_lists_the_flags_with_their_comments():
 def test_every_flag_carries_its_fields_help(monkeypatch, capsys):
     monkeypatch.setenv("COLUMNS", "200")
     with pytest.raises(SystemExit) as e:
-        cgm_lite.cli.build_parser().parse_args(["train", "--help"])
+        cgm_lite.cli.build_parser(["train", "--help"]).parse_args(["train", "--help"])
     assert e.value.code == 0
     help_text = " ".join(capsys.readouterr().out.split())
+    assert len(C.STAGES) == len(CLASSES) == 8
     for section, cls in zip(C.STAGES, CLASSES):
         for name, comment in field_comments(cls).items():
-            if section == "model" and name in ("obs_dim", "act_dim", "conditioning", "cond_scale"):
+            if name in SIZED.get(section, ()) or (section == "mlp" and name in ("obs_dim", "act_dim")):
                 continue
             assert f"--{section}.{name}" in help_text and " ".join(comment.split()) in help_text, name
+
+
+def test_the_mlp_sizes_are_not_flags():
+    with pytest.raises(SystemExit):
+        parse("--mlp.obs_dim", "3")
+    with pytest.raises(SystemExit):
+        parse("--mlp.act_dim", "3")
+
+
+def test_new_sections_and_none_values_reach_the_config():
+    args = parse("--train.grad_clip", "none", "--iql.expectile", "0.9", "--cql.n_actions", "4",
+                 "--mlp.hidden", "32", "--iql.reward_scale", "act", "--cql.reward_scale", "2", algo="iql")
+    changes = config_changes(args)
+    assert changes == {"train": {"grad_clip": None}, "iql": {"expectile": 0.9, "reward_scale": "act"},
+                       "cql": {"n_actions": 4, "reward_scale": 2.0}, "mlp": {"hidden": 32}}
+    cfg = preset("lesson", "iql").override(changes)
+    assert cfg.train.grad_clip is None and cfg.iql.expectile == 0.9 and cfg.cql.n_actions == 4
+    assert config_changes(parse("--train.grad_clip", "0.5"))["train"] == {"grad_clip": 0.5}
+    assert parse("--eval-every", "7").eval_every == 7 and parse().eval_every == 0
 
 
 def test_aliases_and_config_changes():
@@ -108,6 +139,9 @@ def test_a_value_the_config_refuses_exits_2_before_loading_data(monkeypatch, cap
     def no_data(*a, **k):
         raise AssertionError("the dataset must not be loaded before the config is validated")
     monkeypatch.setattr(cgm_lite.cli.agents, "load_dataset", no_data)
+    assert cgm_lite.cli.main(["train", "--dataset", "hopper-medium-replay", "--algo", "bc",
+                              "--eval-every", "-1", "--out", "unused"]) == 2
+    assert "--eval-every must be >= 0" in capsys.readouterr().err
     code = cgm_lite.cli.main(["train", "--dataset", "hopper-medium-replay", "--algo", "bc",
                               "--value.sigma", "1.5", "--out", "unused"])
     err = capsys.readouterr().err
@@ -118,3 +152,114 @@ def test_a_value_the_config_refuses_exits_2_before_loading_data(monkeypatch, cap
     assert cgm_lite.cli.main(["train", "--dataset", "hopper-medium-replay", "--algo", "bc",
                               "--steps", "0"]) == 2
     assert "steps must be a positive integer, got 0" in capsys.readouterr().err
+
+
+# ----------------------------------------------------------------------------- one command at a time
+
+def test_commands_and_their_modules():
+    assert list(cgm_lite.cli.COMMANDS) == ["doctor", "datasets", "train", "evaluate", "pipeline"]
+    for name in cgm_lite.cli.COMMANDS:
+        module = cgm_lite.cli.command_module(name)
+        assert callable(module.add_arguments), name
+    assert cgm_lite.cli.command_module("doctor").__name__ == "cgm_lite.cli.doctor"
+    assert cgm_lite.cli.command_module("datasets").__name__ == "cgm_lite.cli.datasets"
+    for name in ("train", "evaluate", "pipeline"):
+        assert cgm_lite.cli.command_module(name) is cgm_lite.cli.agents
+
+
+@pytest.mark.parametrize("command, argv, attrs", [
+    ("doctor", ["--no-render"], {"no_render": True}),
+    ("datasets", ["list"], {"action": "list"}),
+    ("train", ["--dataset", "d", "--algo", "rvs", "--eval-every", "4"], {"algo": "rvs", "eval_every": 4}),
+    ("evaluate", ["--checkpoint", "c.pt", "--sequential"], {"sequential": True, "episodes": 10}),
+    ("pipeline", ["--dataset", "d"], {"algo": "cgm", "episodes": 10}),
+])
+def test_add_arguments_builds_a_commands_parser(command, argv, attrs):
+    import argparse
+    p = argparse.ArgumentParser()
+    cgm_lite.cli.command_module(command).add_arguments(command, p)
+    args = p.parse_args(argv)
+    assert callable(args.func) and all(getattr(args, k) == v for k, v in attrs.items())
+
+
+def test_build_parser_builds_only_the_chosen_commands_arguments(capsys):
+    argv = ["train", "--dataset", "x", "--algo", "bc", "--steps", "3"]
+    assert cgm_lite.cli.build_parser(argv).parse_args(argv).__dict__["train.steps"] == 3
+    # a parser built for another command does not know train's flags
+    with pytest.raises(SystemExit) as e:
+        cgm_lite.cli.build_parser(["doctor"]).parse_args(argv)
+    assert e.value.code == 2 and "unrecognized arguments" in capsys.readouterr().err
+    # every command is listed even when none is chosen
+    with pytest.raises(SystemExit) as e:
+        cgm_lite.cli.build_parser(["--help"]).parse_args(["--help"])
+    out = capsys.readouterr().out
+    assert e.value.code == 0 and all(name in out for name in cgm_lite.cli.COMMANDS)
+    ev = cgm_lite.cli.build_parser(["evaluate", "--checkpoint", "c.pt"]).parse_args(["evaluate", "--checkpoint",
+                                                                                     "c.pt"])
+    assert (ev.episodes, ev.seed, ev.sequential) == (10, 100, False)
+    pl = cgm_lite.cli.build_parser(["pipeline", "--dataset", "d"]).parse_args(["pipeline", "--dataset", "d"])
+    assert pl.algo == "cgm" and pl.episodes == 10 and pl.eval_every == 0
+    no_algo = ["train", "--dataset", "d"]
+    with pytest.raises(SystemExit):  # train has no default algorithm
+        cgm_lite.cli.build_parser(no_algo).parse_args(no_algo)
+
+
+PROBE = """
+import contextlib, io, json, runpy, sys
+out = []
+for argv in json.loads(sys.argv[1]):
+    sys.argv = ["cgm_lite", *argv]
+    code = None
+    with contextlib.redirect_stdout(io.StringIO()) as buf:
+        try:
+            runpy.run_module("cgm_lite", run_name="__main__", alter_sys=True)
+        except SystemExit as e:
+            code = e.code
+    out.append({"argv": argv, "code": code, "torch": "torch" in sys.modules, "stdout": buf.getvalue()})
+print(json.dumps(out))
+"""
+
+
+def test_help_and_light_commands_do_not_import_torch():
+    """``python -m cgm_lite --help`` (and doctor's help, datasets list) in a fresh interpreter: torch never
+    imported. train --help, last, does import it, which shows the probe sees an import when there is one."""
+    runs = [["--help"], ["doctor", "--help"], ["datasets", "--help"], ["datasets", "list"], ["train", "--help"]]
+    p = subprocess.run([sys.executable, "-c", PROBE, json.dumps(runs)], capture_output=True, text=True,
+                       timeout=120, env=dict(os.environ, COLUMNS="200"))
+    assert p.returncode == 0, p.stderr
+    res = json.loads(p.stdout.splitlines()[-1])
+    assert [r["code"] for r in res] == [0, 0, 0, 0, 0]
+    assert [r["torch"] for r in res] == [False, False, False, False, True]
+    assert all(name in res[0]["stdout"] for name in cgm_lite.cli.COMMANDS)
+    assert "hopper-medium-replay" in res[3]["stdout"] and "--train.steps" in res[4]["stdout"]
+
+
+def test_train_command_uses_the_algorithms_recipe_and_prints_the_curve(monkeypatch, capsys, tmp_path):
+    seen = {}
+
+    def fake_train_agent(ds, algo, cfg, seed, out_dir, eval_every):
+        seen.update(algo=algo, cfg=cfg, seed=seed, out_dir=out_dir, eval_every=eval_every, ds=ds)
+        curve = [{"step": 5, "normalized_mean": 12.34, "normalized_std": 1.5, "cpu_seconds": 30.0},
+                 {"step": 10, "normalized_mean": 20.0, "normalized_std": 2.0, "cpu_seconds": 60.0}]
+        return TrainResult(10, [0.1] * 10, 1.0, tmp_path / "checkpoint.pt", curve)
+
+    monkeypatch.setattr(cgm_lite.cli.agents, "train_agent", fake_train_agent)
+    monkeypatch.setattr(cgm_lite.cli.agents, "load_dataset", lambda name, size, seed: f"data:{name}:{size}")
+    code = cgm_lite.cli.main(["train", "--dataset", "hopper-medium-replay", "--algo", "iql", "--steps", "10",
+                              "--train.batch_size", "32", "--eval-every", "5", "--seed", "3", "--out",
+                              str(tmp_path)])
+    assert code == 0
+    cfg = seen["cfg"]
+    # the lesson preset with IQL's recipe, then the user's flags
+    assert cfg.train.lr == 3e-4 and cfg.train.grad_clip is None and cfg.train.warmup_steps == 0
+    assert cfg.train.batch_size == 32 and cfg.train.steps == 10
+    assert (seen["algo"], seen["seed"], seen["eval_every"]) == ("iql", 3, 5)
+    out = capsys.readouterr().out
+    lines = [ln for ln in out.splitlines() if ln.strip().startswith("update")]
+    assert lines == ["  update       5: normalised   12.3 +-   1.5  (0.5 CPU-min)",
+                     "  update      10: normalised   20.0 +-   2.0  (1.0 CPU-min)"]
+    assert f"trained iql for 10 updates; checkpoint {tmp_path / 'checkpoint.pt'}" in out
+    # the default run folder names the algorithm and the preset
+    cgm_lite.cli.main(["train", "--dataset", "hopper-medium-replay", "--algo", "cql"])
+    assert seen["out_dir"] == Path("runs") / "hopper-medium-replay-cql-lesson-seed0"
+    assert seen["cfg"] == preset("lesson", "cql") and seen["eval_every"] == 0

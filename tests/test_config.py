@@ -1,11 +1,16 @@
-"""The one config system: the two presets, RunConfig.override, validation, MDIConfig.sized."""
+"""The one config system: the two presets, the algorithms' recipes, RunConfig.override / to_dict /
+from_dict, validation, MDIConfig.sized and MLPConfig.sized."""
 import dataclasses
+import json
 
 import pytest
 
 from cgm_lite import config as C
-from cgm_lite.config import (GAEConfig, MDIConfig, PredictorConfig, RunConfig, TrainConfig, ValueConfig,
-                             preset)
+from cgm_lite.config import (MLP_TRAIN, RECIPES, STAGES, CQLConfig, GAEConfig, IQLConfig, MDIConfig, MLPConfig,
+                             PredictorConfig, RunConfig, TrainConfig, ValueConfig, preset)
+
+ALL_CLASSES = (ValueConfig, GAEConfig, PredictorConfig, MDIConfig, MLPConfig, IQLConfig, CQLConfig, TrainConfig)
+ALGOS = ("cgm", "cgm-noae", "dt", "act", "bc", "rvs", "iql", "cql")
 
 
 # ----------------------------------------------------------------------------- the presets
@@ -38,7 +43,24 @@ def test_lesson_and_paper_differ_where_documented():
 def test_dataclass_defaults_are_the_paper_preset():
     assert preset("paper") == RunConfig()
     assert RunConfig().value == ValueConfig() and RunConfig().train == TrainConfig()
+    assert (RunConfig().mlp, RunConfig().iql, RunConfig().cql) == (MLPConfig(), IQLConfig(), CQLConfig())
     assert set(C.PRESETS) == {"lesson", "paper"}
+    # the sections, in pipeline order, are the RunConfig's fields
+    assert STAGES == ("value", "gae", "predictor", "model", "mlp", "iql", "cql", "train")
+    assert [f.name for f in dataclasses.fields(RunConfig)] == ["preset", *STAGES]
+
+
+def test_mlp_iql_cql_defaults_are_the_published_settings():
+    m = MLPConfig()
+    assert (m.obs_dim, m.act_dim, m.hidden, m.n_layers, m.dropout) == (0, 0, 256, 2, 0.0)
+    i = IQLConfig()
+    assert (i.expectile, i.beta, i.max_weight, i.gamma, i.tau, i.reward_scale) == (0.7, 3.0, 100.0, 0.99, 5e-3, "act")
+    c = CQLConfig()
+    assert (c.alpha, c.n_actions, c.temperature, c.gamma, c.tau, c.policy_lr_scale, c.reward_scale) == \
+        (10.0, 10, 1.0, 0.99, 5e-3, 0.1, 1.0)
+    # the lesson preset keeps them (it changes only the sequence models and the advantage module)
+    lesson = preset("lesson")
+    assert (lesson.mlp, lesson.iql, lesson.cql) == (m, i, c)
 
 
 def test_unknown_preset_names_the_valid_ones():
@@ -53,7 +75,9 @@ def test_configs_are_frozen_and_carry_no_seed():
     cfg = preset("lesson")
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.train.steps = 5
-    for cls in (ValueConfig, GAEConfig, PredictorConfig, MDIConfig, TrainConfig, RunConfig):
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.iql.beta = 1.0
+    for cls in ALL_CLASSES + (RunConfig,):
         assert "seed" not in {f.name for f in dataclasses.fields(cls)}, cls.__name__
 
 
@@ -85,13 +109,88 @@ def test_override_validates_the_new_values():
 
 
 def test_to_dict_round_trips():
-    cfg = preset("lesson").override({"train": {"steps": 7}})
+    cfg = preset("lesson").override({"train": {"steps": 7}, "iql": {"beta": 1.5}, "mlp": {"hidden": 32}})
     d = cfg.to_dict()
     assert d["train"]["steps"] == 7 and d["preset"] == "lesson" and d["model"]["embed_dim"] == 64
+    assert d["iql"]["beta"] == 1.5 and d["mlp"]["hidden"] == 32 and d["cql"]["alpha"] == 10.0
     back = RunConfig(preset=d["preset"], value=ValueConfig(**d["value"]), gae=GAEConfig(**d["gae"]),
                      predictor=PredictorConfig(**d["predictor"]), model=MDIConfig(**d["model"]),
+                     mlp=MLPConfig(**d["mlp"]), iql=IQLConfig(**d["iql"]), cql=CQLConfig(**d["cql"]),
                      train=TrainConfig(**d["train"]))
-    assert back == cfg
+    assert back == cfg and RunConfig.from_dict(d) == cfg
+    assert RunConfig.from_dict(d) != preset("lesson")  # the changes survive
+
+
+@pytest.mark.parametrize("name", ["lesson", "paper"])
+@pytest.mark.parametrize("algo", (None,) + ALGOS)
+def test_from_dict_inverts_to_dict_for_every_preset_and_algo(name, algo):
+    cfg = preset(name, algo)
+    back = RunConfig.from_dict(cfg.to_dict())
+    assert back == cfg and type(back.train.betas) is tuple
+    # what a JSON file or a checkpoint gives back (lists for tuples) reads the same
+    assert RunConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
+def test_from_dict_missing_sections_are_the_defaults():
+    assert RunConfig.from_dict({"preset": "lesson"}) == RunConfig(preset="lesson")
+    partial = RunConfig.from_dict({"train": {"steps": 5}})
+    assert partial.train.steps == 5 and partial.preset == "paper" and partial.iql == IQLConfig()
+    with pytest.raises(ValueError, match="steps must be a positive integer"):
+        RunConfig.from_dict({"train": {"steps": 0}})  # validated like any other config
+
+
+# ----------------------------------------------------------------------------- the algorithms' recipes
+
+@pytest.mark.parametrize("algo", ["bc", "rvs", "iql", "cql"])
+def test_mlp_recipes_at_lesson(algo):
+    cfg, base = preset("lesson", algo), preset("lesson")
+    t = cfg.train
+    assert (t.batch_size, t.lr, t.warmup_steps, t.weight_decay, t.grad_clip) == (256, 3e-4, 0, 0.0, None)
+    assert (base.train.batch_size, base.train.grad_clip) == (64, 0.25)  # the preset itself is untouched
+    # only the training loop changes at lesson: the same steps, sizes and everything else
+    assert t.steps == base.train.steps and t.checkpoint_every == base.train.checkpoint_every
+    assert cfg.override({}) == cfg and cfg.mlp == base.mlp and cfg.model == base.model
+    assert cfg.value == base.value and cfg.preset == "lesson"
+
+
+@pytest.mark.parametrize("algo", ["bc", "iql", "cql"])
+def test_mlp_recipes_at_paper(algo):
+    t = preset("paper", algo).train
+    assert (t.batch_size, t.lr, t.warmup_steps, t.grad_clip, t.steps) == (256, 3e-4, 0, None, 1_000_000)
+    assert preset("paper", algo).mlp == MLPConfig()
+
+
+def test_rvs_recipe_at_paper():
+    cfg = preset("paper", "rvs")
+    assert cfg.mlp.hidden == 1024 and cfg.mlp.n_layers == 2
+    t = cfg.train
+    assert (t.batch_size, t.lr, t.warmup_steps, t.grad_clip) == (16384, 1e-3, 0, None)
+
+
+def test_dt_recipe():
+    paper, lesson = preset("paper", "dt"), preset("lesson", "dt")
+    assert (paper.model.n_layers, paper.model.n_heads, paper.model.embed_dim) == (3, 1, 128)
+    assert paper.train == preset("paper").train  # the paper's optimiser
+    assert lesson == preset("lesson")  # at lesson: the preset's size (algorithms compare at one scale)
+    assert (lesson.model.embed_dim, lesson.model.n_layers, lesson.model.n_heads) == (64, 1, 2)
+
+
+@pytest.mark.parametrize("algo", [None, "cgm", "cgm-noae", "act", "ppo"])
+def test_algorithms_without_a_recipe_get_the_preset(algo):
+    for name in ("lesson", "paper"):
+        assert preset(name, algo) == preset(name)
+
+
+def test_recipes_are_valid_overrides():
+    assert set(RECIPES) == {"dt", "bc", "rvs", "iql", "cql"}
+    assert MLP_TRAIN == {"batch_size": 256, "lr": 3e-4, "warmup_steps": 0, "weight_decay": 0.0,
+                         "grad_clip": None}
+    for algo, by_preset in RECIPES.items():
+        assert set(by_preset) <= {"lesson", "paper"}, algo
+        for name, changes in by_preset.items():
+            assert set(changes) <= set(STAGES), (algo, name)
+    with pytest.raises(ValueError, match="preset must be one of"):
+        preset("huge", "bc")
 
 
 # ----------------------------------------------------------------------------- validation
@@ -116,6 +215,21 @@ def test_to_dict_round_trips():
     (lambda: TrainConfig(lr=0.0), "lr must be a number > 0.0"),
     (lambda: TrainConfig(checkpoint_every=0), "checkpoint_every"),
     (lambda: TrainConfig(weight_decay=float("nan")), "weight_decay"),
+    (lambda: TrainConfig(grad_clip=0.0), r"grad_clip must be a number > 0.0 \(or None\)"),
+    (lambda: MLPConfig(hidden=0), "hidden must be a positive integer"),
+    (lambda: MLPConfig(n_layers=2.0), "n_layers must be a positive integer"),
+    (lambda: MLPConfig(obs_dim=-1), "obs_dim must be a non-negative integer"),
+    (lambda: MLPConfig(dropout=-0.1), "dropout"),
+    (lambda: IQLConfig(expectile=0.0), "expectile"),
+    (lambda: IQLConfig(beta=-0.5), "beta must be a number >= 0.0"),
+    (lambda: IQLConfig(max_weight=0.0), "max_weight must be a number > 0.0"),
+    (lambda: IQLConfig(reward_scale=-1.0), r"reward_scale must be a number > 0.0 \(or 'act'\)"),
+    (lambda: CQLConfig(alpha=-1.0), "alpha must be a number >= 0.0"),
+    (lambda: CQLConfig(n_actions=0), "n_actions must be a positive integer"),
+    (lambda: CQLConfig(temperature=0.0), "temperature"),
+    (lambda: CQLConfig(gamma=0.0), "gamma"),
+    (lambda: CQLConfig(policy_lr_scale=0.0), "policy_lr_scale"),
+    (lambda: CQLConfig(reward_scale="d4rl"), r"reward_scale must be a number > 0.0 \(or 'act'\)"),
 ])
 def test_configs_reject_bad_values(make, match):
     with pytest.raises(ValueError, match=match):
@@ -125,7 +239,9 @@ def test_configs_reject_bad_values(make, match):
 def test_good_edge_values_are_accepted():
     assert ValueConfig(reward_scale=2).reward_scale == 2 and ValueConfig(gamma=1.0).gamma == 1.0
     assert GAEConfig(lam=1.0).lam == 1.0 and MDIConfig(dropout=0.0).dropout == 0.0
-    assert TrainConfig(warmup_steps=0).warmup_steps == 0
+    assert TrainConfig(warmup_steps=0).warmup_steps == 0 and TrainConfig(grad_clip=None).grad_clip is None
+    assert IQLConfig(beta=0.0).beta == 0.0 and CQLConfig(alpha=0.0).alpha == 0.0
+    assert IQLConfig(tau=1.0).tau == 1.0 and CQLConfig(reward_scale="act").reward_scale == "act"
     assert MDIConfig(ablation=None).ablation is None and MDIConfig(conditioning="none").conditioning == "none"
 
 
@@ -146,12 +262,38 @@ def test_sized_fills_the_data_sizes_and_overrides():
         base.sized(5, 2, widht=3)
 
 
-@pytest.mark.parametrize("build", ["cgm", "dt", "bc"])
-def test_a_model_from_an_unsized_config_says_to_call_sized(build):
+def test_mlp_sized():
+    base = preset("lesson").mlp
+    cfg = base.sized(11, 3)
+    assert (cfg.obs_dim, cfg.act_dim, cfg.hidden) == (11, 3, 256) and (base.obs_dim, base.act_dim) == (0, 0)
+    assert base.sized(5, 2, hidden=8).hidden == 8 and cfg.to_dict()["obs_dim"] == 11
+    with pytest.raises(ValueError, match="act_dim must be a non-negative integer"):
+        base.sized(5, -2)
+    with pytest.raises(TypeError):
+        base.sized(5, 2, widht=3)
+
+
+@pytest.mark.parametrize("build", ["bc", "rvs", "iql", "cql"])
+def test_an_mlp_agent_from_an_unsized_config_says_to_call_sized(build):
     from cgm_lite.agents.bc import BCPolicy
+    from cgm_lite.agents.cql import CQL
+    from cgm_lite.agents.iql import IQL
+    from cgm_lite.agents.rvs import RvSPolicy
+    cls = {"bc": BCPolicy, "rvs": RvSPolicy, "iql": IQL, "cql": CQL}[build]
+    with pytest.raises(ValueError, match=r"obs_dim=0, act_dim=0: give the data's sizes with "
+                                         r"cfg.sized\(obs_dim, act_dim\)"):
+        cls(preset("lesson").mlp)
+    with pytest.raises(ValueError, match="obs_dim=4, act_dim=0: give the data's sizes"):
+        cls(MLPConfig(obs_dim=4))
+    with pytest.raises(ValueError, match="cfg must be an MLPConfig, got MDIConfig"):
+        cls(MDIConfig(obs_dim=4, act_dim=2))
+
+
+@pytest.mark.parametrize("build", ["cgm", "dt"])
+def test_a_model_from_an_unsized_config_says_to_call_sized(build):
     from cgm_lite.agents.dt import DecisionTransformer
     from cgm_lite.mdi.cgm import CGM
-    cls = {"cgm": CGM, "dt": DecisionTransformer, "bc": BCPolicy}[build]
+    cls = {"cgm": CGM, "dt": DecisionTransformer}[build]
     with pytest.raises(ValueError, match=r"obs_dim=0, act_dim=0: give the data's sizes with "
                                          r"cfg.sized\(obs_dim, act_dim\)"):
         cls(preset("lesson").model)

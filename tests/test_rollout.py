@@ -31,10 +31,30 @@ class ConstPredictor:
         return np.full(len(obs), 0.5)
 
 
+class ActRecorder(torch.nn.Module):
+    """A stand-in MLP agent: records what ``act(states, cond)`` is given, returns a fixed action."""
+
+    def __init__(self, act_dim=3):
+        super().__init__()
+        self.act_dim, self.calls = act_dim, []
+
+    def forward(self, *a):
+        raise AssertionError("an MLP agent acts through act(states, cond), not forward")
+
+    def act(self, states, cond):
+        self.calls.append((states.clone(), cond.clone()))
+        return torch.full((states.shape[0], self.act_dim), 0.1)
+
+
 def agent(algo, **kw):
     cfg = preset("lesson").model.sized(11, 3, context=4)
     base = dict(normalizer=ObsNormalizer.identity(11), context=4, env_id="Hopper-v5")
     return Agent(algo, Recorder(cfg), **(base | kw))
+
+
+def mlp_agent(algo, **kw):
+    base = dict(normalizer=ObsNormalizer.identity(11), context=1, env_id="Hopper-v5")
+    return Agent(algo, ActRecorder(), **(base | kw))
 
 
 def test_rtg_loop_decreases_by_the_rewards():
@@ -86,10 +106,48 @@ def test_agent_bad_input():
         agent("cgm")
     with pytest.raises(ValueError, match="needs a target_return"):
         agent("dt")
-    with pytest.raises(ValueError, match=r"algo must be one of 'cgm', 'cgm-noae', 'dt', 'bc', got 'ppo'"):
+    with pytest.raises(ValueError, match="needs its predictor"):
+        agent("act")
+    with pytest.raises(ValueError, match="needs a target_return"):
+        mlp_agent("rvs")
+    with pytest.raises(ValueError, match=r"algo must be one of 'cgm', 'cgm-noae', 'dt', 'act', 'bc', 'rvs', "
+                                         r"'iql', 'cql', got 'ppo'"):
         agent("ppo")
     with pytest.raises(ValueError, match="episodes must be a positive integer"):
-        evaluate(agent("bc"), episodes=0)
+        evaluate(mlp_agent("bc"), episodes=0)
+
+
+@pytest.mark.parametrize("algo, conditioning", [("bc", "none"), ("rvs", "avg-rtg"), ("iql", "none"),
+                                                ("cql", "none"), ("dt", "rtg"), ("act", "advantage")])
+def test_agent_reads_conditioning_and_batches_from_the_registry(algo, conditioning):
+    kw = {"target_return": 1.0, "predictor": ConstPredictor()}
+    ag = (mlp_agent if algo in ("bc", "rvs", "iql", "cql") else agent)(algo, **kw)
+    assert ag.conditioning == conditioning
+    assert ag.batches == ("transitions" if algo in ("bc", "rvs", "iql", "cql") else "windows")
+
+
+def test_rvs_loop_keeps_its_target_and_feeds_the_current_state():
+    ag = mlp_agent("rvs", target_return=2.5)
+    res = evaluate(ag, episodes=2, seed=0, max_steps=5)
+    assert len(ag.model.calls) == 5 and res.lengths.tolist() == [5, 5]
+    for s, c in ag.model.calls:
+        assert s.shape == (2, 11) and c.shape == (2,)
+        assert c.tolist() == [2.5, 2.5]  # omega stays; an RTG loop would subtract the rewards
+    # the states are the envs' current ones, one step apart
+    assert not torch.equal(ag.model.calls[0][0], ag.model.calls[1][0])
+
+
+@pytest.mark.parametrize("algo", ["bc", "iql", "cql"])
+def test_unconditioned_mlp_agents_get_zeros_and_the_normalised_state(algo):
+    norm = ObsNormalizer(np.full(11, 1.0), np.full(11, 2.0), eps=0.0)
+    ag = mlp_agent(algo, normalizer=norm)
+    states = np.arange(2 * 3 * 11, dtype=np.float32).reshape(2, 3, 11)
+    out = act(ag, states, np.zeros((2, 3, 3), np.float32), np.zeros((2, 3), np.float32), t=1)
+    s, c = ag.model.calls[-1]
+    np.testing.assert_allclose(s.numpy(), (states[:, 1] - 1.0) / 2.0)  # the state at t only, normalised
+    assert torch.equal(c, torch.zeros(2)) and out.shape == (2, 3)
+    res = evaluate(mlp_agent(algo), episodes=1, seed=0, max_steps=3)
+    assert res.lengths.tolist() == [3]
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +155,7 @@ def small():
     return load_dataset("hopper-medium-replay", size=3000, progress=False)
 
 
-@pytest.mark.parametrize("algo", ["bc", "dt", "cgm-noae", "cgm"])
+@pytest.mark.parametrize("algo", ["bc", "dt", "cgm-noae", "cgm", "act", "rvs", "iql", "cql"])
 def test_train_save_load_evaluate_batched_equals_sequential(tmp_path, small, algo):
     cfg = preset("lesson").override({"value": {"steps": 20}, "predictor": {"steps": 20},
                                      "train": {"steps": 6}})
@@ -106,7 +164,9 @@ def test_train_save_load_evaluate_batched_equals_sequential(tmp_path, small, alg
     ag = load_agent(tmp_path / "checkpoint.pt", env_id="Hopper-v5")
     assert ag.algo == algo and ag.info["dataset"] == "hopper-medium-replay"
     assert ag.info["preset"] == "lesson" and ag.info["steps"] == 6
-    assert ag.context == (1 if algo == "bc" else 20) and (ag.predictor is not None) == (algo == "cgm")
+    mlp = algo in ("bc", "rvs", "iql", "cql")
+    assert ag.context == (1 if mlp else 20) and (ag.predictor is not None) == (algo in ("cgm", "act"))
+    assert (ag.target_return is not None) == (algo in ("dt", "cgm-noae", "rvs"))
     # the agent carries the training data's statistics
     obs = small.observations.astype(np.float64)
     np.testing.assert_allclose(ag.normalizer.mean.numpy(), obs.mean(0), rtol=1e-5, atol=1e-6)
@@ -121,12 +181,13 @@ def test_train_save_load_evaluate_batched_equals_sequential(tmp_path, small, alg
 
 def test_load_agent_refuses_a_checkpoint_of_the_previous_format(tmp_path):
     path = tmp_path / "old.pt"
-    torch.save({"format": "cgm_lite-checkpoint-1", "step": 3, "model": {}, "model_config": {},
-                "extra": {"algo": "bc", "env_id": "Hopper-v5", "state_mean": np.zeros(11).tolist()}}, path)
-    with pytest.raises(ValueError, match=r"is not a cgm_lite checkpoint \(format 'cgm_lite-checkpoint-1', "
-                                         r"expected 'cgm_lite-checkpoint-2'\)"):
-        load_agent(path)
-    torch.save({"format": "cgm_lite-checkpoint-2", "step": 0, "model_config": {}, "model": {},
+    for old in ("cgm_lite-checkpoint-1", "cgm_lite-checkpoint-2"):
+        torch.save({"format": old, "step": 3, "model": {}, "model_config": {},
+                    "extra": {"algo": "bc", "env_id": "Hopper-v5"}}, path)
+        with pytest.raises(ValueError, match=rf"is not a cgm_lite checkpoint \(format '{old}', "
+                                             r"expected 'cgm_lite-checkpoint-3'\)"):
+            load_agent(path)
+    torch.save({"format": "cgm_lite-checkpoint-3", "step": 0, "model_config": {}, "model": {},
                 "extra": {}}, tmp_path / "plain.pt")  # a training checkpoint without an agent
     with pytest.raises(ValueError, match="without an agent"):
         load_agent(tmp_path / "plain.pt")
@@ -139,8 +200,10 @@ def test_cli_train_then_evaluate(tmp_path):
     run = lambda *a: subprocess.run([sys.executable, "-m", "cgm_lite", *a], capture_output=True,  # noqa
                                     text=True, timeout=300)
     p = run("train", "--dataset", "hopper-medium-replay", "--size", "2000", "--algo", "bc", "--steps", "5",
-            "--out", str(tmp_path))
+            "--eval-every", "5", "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr
+    assert "update       5: normalised" in p.stdout  # the learning curve, printed
+    assert [c["step"] for c in torch.load(tmp_path / "checkpoint.pt", weights_only=True)["curve"]] == [5]
     p = run("evaluate", "--checkpoint", str(tmp_path / "checkpoint.pt"), "--episodes", "2",
             "--json", str(tmp_path / "e.json"))
     assert p.returncode == 0, p.stderr

@@ -1,14 +1,20 @@
-"""The training loop: loss goes down, checkpoints are safe, resume is exact."""
+"""The training loop: loss goes down, checkpoints are safe, resume is exact (weights and learning curve),
+the one update (clipping or not, optimiser groups, the after_update hook)."""
+import time
+
 import numpy as np
 import pytest
 import torch
 
 from cgm_lite.agents.bc import BCPolicy
-from cgm_lite.config import TrainConfig, preset
+from cgm_lite.agents.iql import IQL
+from cgm_lite.config import MLP_TRAIN, TrainConfig, preset
 from cgm_lite.data.dataset import OfflineDataset
-from cgm_lite.experiments.train import CHECKPOINT_FORMAT, load_checkpoint, train
+from cgm_lite.data.transitions import TransitionSampler
+from cgm_lite.experiments.train import CHECKPOINT_FORMAT, load_checkpoint, make_optimizer, train, update_step
 from cgm_lite.mdi.cgm import CGM
 from cgm_lite.mdi.windows import WindowSampler
+from tests.toys import mlp_cfg, state_dicts_equal, transition_batch
 
 LESSON = preset("lesson").model  # 64 wide, 1 layer: the small model these tests were written for
 
@@ -48,9 +54,9 @@ def test_exact_resume_matches_uninterrupted_run(tmp_path):
 def test_loss_goes_down():
     torch.manual_seed(0)
     ds = toy_dataset()
-    model = BCPolicy(LESSON.sized(5, 2))
-    res = train(model, WindowSampler(ds, cond=np.zeros(len(ds)), context=1),
-                TrainConfig(steps=200, batch_size=32, lr=3e-3, warmup_steps=10), progress=False)
+    model = BCPolicy(mlp_cfg(hidden=64, obs_dim=5, act_dim=2))
+    res = train(model, TransitionSampler(ds), TrainConfig(steps=200, batch_size=32, lr=3e-3, warmup_steps=10),
+                progress=False)
     assert np.mean(res.losses[-20:]) < 0.3 * np.mean(res.losses[:20])
 
 
@@ -70,9 +76,11 @@ def test_checkpoint_is_safe_and_checked(tmp_path):
     train(m, s, CFG, seed=0, out_dir=tmp_path, progress=False)
     state = load_checkpoint(tmp_path / "checkpoint.pt")  # weights_only=True inside
     assert state["step"] == 12 and state["model_class"] == "CGM"
-    assert state["format"] == CHECKPOINT_FORMAT == "cgm_lite-checkpoint-2" and state["seed"] == 0
+    assert state["format"] == CHECKPOINT_FORMAT == "cgm_lite-checkpoint-3" and state["seed"] == 0
     assert state["train_config"]["steps"] == 12 and "seed" not in state["train_config"]
     assert state["model_config"]["embed_dim"] == 16
+    assert state["curve"] == [] and set(state["clock"]) == {"seconds", "cpu_seconds"}  # no evaluate given
+    assert state["clock"]["cpu_seconds"] > 0
     other = CGM(LESSON.sized(5, 2, embed_dim=32, context=5))
     with pytest.raises(ValueError, match="another model: embed_dim: 16 in the checkpoint, 32 here"):
         train(other, s, CFG, out_dir=tmp_path, progress=False)
@@ -104,3 +112,213 @@ def test_bad_config():
     m, s = setup()
     with pytest.raises(ValueError, match="cfg must be a TrainConfig"):
         train(m, s, {"steps": 3}, progress=False)
+
+
+def test_grad_clip_none_accepted_and_validated():
+    assert TrainConfig(grad_clip=None).grad_clip is None
+    with pytest.raises(ValueError, match=r"grad_clip must be a number > 0.0 \(or None\), got -1"):
+        TrainConfig(grad_clip=-1)
+
+
+# ----------------------------------------------------------------------------- the one update
+
+class Quadratic(torch.nn.Module):
+    """loss = scale * sum(w^2) / 2 (gradient scale * w), and an after_update hook that records the weights."""
+
+    def __init__(self, w, scale=1.0):
+        super().__init__()
+        self.w = torch.nn.Parameter(torch.tensor(w, dtype=torch.float64))
+        self.scale, self.hooks = scale, []
+
+    def loss(self, batch):
+        return self.scale * self.w.pow(2).sum() / 2
+
+    def after_update(self):
+        self.hooks.append(self.w.detach().clone())
+
+
+def sgd(model, lr=1.0):
+    opt = torch.optim.SGD(model.parameters(), lr=lr)
+    return opt, torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 1.0)
+
+
+def test_update_step_clips_or_not():
+    """grad = 1e3 * w (norm 5e3): clipped to 0.25 the SGD step is 0.25 w / |w|; without a clip, 1e3 w."""
+    w0 = [3.0, 4.0]
+    clipped, free = Quadratic(w0, 1e3), Quadratic(w0, 1e3)
+    loss = update_step(clipped, None, *sgd(clipped), TrainConfig(grad_clip=0.25))
+    assert loss.item() == pytest.approx(1e3 * 25 / 2) and not loss.requires_grad
+    update_step(free, None, *sgd(free), TrainConfig(grad_clip=None))
+    assert clipped.w.grad.norm().item() == pytest.approx(0.25)
+    assert free.w.grad.norm().item() == pytest.approx(5e3)
+    torch.testing.assert_close(clipped.w.detach(), torch.tensor([3.0 - 0.15, 4.0 - 0.2], dtype=torch.float64))
+    torch.testing.assert_close(free.w.detach(), torch.tensor([3.0 - 3e3, 4.0 - 4e3], dtype=torch.float64))
+
+
+def test_train_clips_only_with_a_grad_clip():
+    """The whole loop: after one update the gradient left on the weights has the clipped norm or the raw one."""
+    ds = toy_dataset(50)
+    norms = {}
+    for clip in (0.25, None):
+        m = Quadratic([30.0, 40.0], 100.0)
+        train(m, TransitionSampler(ds), TrainConfig(steps=1, grad_clip=clip, warmup_steps=0), progress=False)
+        norms[clip] = m.w.grad.norm().item()
+    assert norms[0.25] == pytest.approx(0.25) and norms[None] == pytest.approx(5000.0)
+
+
+def test_after_update_runs_once_per_update_after_the_step():
+    m = Quadratic([1.0, -2.0])
+    opt, sched = sgd(m, lr=0.5)
+    cfg = TrainConfig(grad_clip=None)
+    for k in range(3):
+        update_step(m, None, opt, sched, cfg)
+        assert len(m.hooks) == k + 1
+        assert torch.equal(m.hooks[-1], m.w.detach())  # it saw the updated weights
+    # SGD on w^2 / 2 with lr 0.5 halves w each step
+    torch.testing.assert_close(torch.stack(m.hooks), torch.tensor([[0.5, -1.0], [0.25, -0.5], [0.125, -0.25]],
+                                                                  dtype=torch.float64))
+
+
+def test_after_update_count_in_train_and_across_a_resume(tmp_path):
+    ds = toy_dataset(50)
+    cfg = TrainConfig(steps=7, warmup_steps=0, checkpoint_every=100)
+    m = Quadratic([1.0, 2.0])
+    train(m, TransitionSampler(ds), cfg, progress=False)
+    assert len(m.hooks) == 7
+    a = Quadratic([1.0, 2.0])
+    train(a, TransitionSampler(ds), cfg, out_dir=tmp_path, progress=False, stop_after=3)
+    b = Quadratic([1.0, 2.0])
+    train(b, TransitionSampler(ds), cfg, out_dir=tmp_path, progress=False)
+    assert (len(a.hooks), len(b.hooks)) == (3, 4) and torch.equal(b.w, m.w)
+
+
+def test_a_model_without_after_update_trains():
+    bc = BCPolicy(mlp_cfg(obs_dim=5, act_dim=2))
+    assert not hasattr(bc, "after_update")
+    res = train(bc, TransitionSampler(toy_dataset(50)), TrainConfig(steps=2, batch_size=4), progress=False)
+    assert res.steps == 2 and len(res.losses) == 2
+
+
+class TwoGroups(torch.nn.Module):
+    def __init__(self):
+        super().__init__()
+        self.a, self.b, self.c = torch.nn.Linear(2, 2), torch.nn.Linear(2, 2), torch.nn.Linear(2, 1)
+
+    def optimizer_groups(self):
+        return [{"params": self.a.parameters()},  # a generator: make_optimizer must take it whole
+                {"params": list(self.b.parameters()), "lr_scale": 0.1},
+                {"params": self.c.parameters(), "lr_scale": 2.0}]
+
+
+def test_make_optimizer_honours_the_groups():
+    m = TwoGroups()
+    opt, sched = make_optimizer(m, TrainConfig(lr=1e-3, warmup_steps=0, weight_decay=0.0))
+    assert [g["lr"] for g in opt.param_groups] == [pytest.approx(x) for x in (1e-3, 1e-4, 2e-3)]
+    assert [len(g["params"]) for g in opt.param_groups] == [2, 2, 2]
+    assert opt.param_groups[1]["params"][0] is m.b.weight
+    # the warm-up scales each group from its own rate: step 0 of 4 is a quarter
+    opt, sched = make_optimizer(m, TrainConfig(lr=1e-3, warmup_steps=4))
+    assert [g["lr"] for g in opt.param_groups] == [pytest.approx(x) for x in (2.5e-4, 2.5e-5, 5e-4)]
+    for _ in range(5):
+        opt.step()
+        sched.step()
+    assert [g["lr"] for g in opt.param_groups] == [pytest.approx(x) for x in (1e-3, 1e-4, 2e-3)]
+    # without optimizer_groups: one group at the training rate
+    opt, _ = make_optimizer(torch.nn.Linear(2, 2), TrainConfig(lr=1e-3, warmup_steps=0))
+    assert len(opt.param_groups) == 1 and opt.param_groups[0]["lr"] == pytest.approx(1e-3)
+
+
+def test_iql_update_ignores_bf16_autocast():
+    """IQL computes its losses in fp32 even when the loop asks for bf16 (BC, for contrast, does not)."""
+    torch.manual_seed(0)
+    iql, bc = IQL(mlp_cfg()), BCPolicy(mlp_cfg())
+    b = transition_batch(16, dtype=torch.float32)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        lo_iql, lo_bc = iql.loss(b), bc.loss(b)
+    assert lo_iql.item() == iql.loss(b).item()
+    assert lo_bc.item() != bc.loss(b).item()
+
+
+# ----------------------------------------------------------------------------- learning curves
+
+MLP_CFG = TrainConfig(**MLP_TRAIN | {"steps": 10, "batch_size": 16, "checkpoint_every": 4})
+
+
+def weights_score(model, step):
+    """A cheap stand-in for the MuJoCo evaluation: a function of the weights at that step."""
+    w = torch.cat([p.detach().reshape(-1) for p in model.parameters()])
+    return {"normalized_mean": round(float(w.sum()), 6), "w_norm": round(float(w.norm()), 6), "step_seen": step}
+
+
+def iql_setup(seed=0):
+    torch.manual_seed(seed)
+    return IQL(mlp_cfg(hidden=16)), TransitionSampler(toy_dataset(200), seed=seed)
+
+
+def test_curve_points_at_every_eval_every_and_the_end():
+    m, s = iql_setup()
+    res = train(m, s, MLP_CFG, progress=False, evaluate=weights_score, eval_every=3)
+    assert [p["step"] for p in res.curve] == [3, 6, 9, 10]
+    assert all(p["step_seen"] == p["step"] for p in res.curve)
+    assert all({"step", "normalized_mean", "w_norm", "seconds", "cpu_seconds"} <= set(p) for p in res.curve)
+    assert len({p["normalized_mean"] for p in res.curve}) == 4  # the weights moved between the points
+    assert res.curve[-1]["normalized_mean"] == weights_score(m, 10)["normalized_mean"]  # the final weights
+    secs = [p["cpu_seconds"] for p in res.curve]
+    assert secs == sorted(secs)
+    # no evaluate, or eval_every 0: no curve
+    assert train(*iql_setup(), MLP_CFG, progress=False).curve == []
+    assert train(*iql_setup(), MLP_CFG, progress=False, evaluate=weights_score, eval_every=0).curve == []
+
+
+def test_exact_resume_of_an_mlp_agent_and_its_curve(tmp_path):
+    m1, s1 = iql_setup()
+    full = train(m1, s1, MLP_CFG, out_dir=tmp_path / "a", progress=False, evaluate=weights_score, eval_every=3)
+    m2, s2 = iql_setup()
+    part = train(m2, s2, MLP_CFG, out_dir=tmp_path / "b", progress=False, evaluate=weights_score, eval_every=3,
+                 stop_after=5)
+    assert part.steps == 5 and [p["step"] for p in part.curve] == [3]
+    m3, s3 = iql_setup()
+    rest = train(m3, s3, MLP_CFG, out_dir=tmp_path / "b", progress=False, evaluate=weights_score, eval_every=3)
+    assert rest.steps == 10 and rest.losses == full.losses
+    assert state_dicts_equal(m1, m3)  # the Polyak targets included
+    scores = lambda r: [(p["step"], p["normalized_mean"], p["w_norm"]) for p in r.curve]  # noqa: E731
+    assert scores(rest) == scores(full) and len(scores(full)) == 4
+    # the curve is in the checkpoint; a finished run returns it unchanged when called again
+    stored = load_checkpoint(tmp_path / "b" / "checkpoint.pt")
+    assert stored["curve"] == rest.curve
+    m4, s4 = iql_setup()
+    again = train(m4, s4, MLP_CFG, out_dir=tmp_path / "b", progress=False, evaluate=weights_score, eval_every=3)
+    assert again.steps == 10 and again.curve == rest.curve and state_dicts_equal(m4, m1)
+    # the training clock goes on across the interruption
+    assert rest.curve[1]["cpu_seconds"] >= rest.curve[0]["cpu_seconds"]
+    assert stored["clock"]["cpu_seconds"] >= rest.curve[-1]["cpu_seconds"] - 0.005  # the curve rounds to 0.01
+
+
+def test_the_clock_leaves_out_the_evaluations():
+    """Each evaluation burns 0.1 s of CPU; the few tiny updates take far less, and so do the clocks."""
+    def slow(model, step):
+        t = time.process_time()
+        while time.process_time() - t < 0.1:
+            pass
+        return {"normalized_mean": 0.0}
+
+    torch.manual_seed(0)
+    m = Quadratic([1.0, 2.0])
+    t0 = time.process_time()
+    res = train(m, TransitionSampler(toy_dataset(50)), TrainConfig(steps=6, warmup_steps=0), progress=False,
+                evaluate=slow, eval_every=2)
+    assert time.process_time() - t0 >= 0.3  # three evaluations ran
+    assert [p["step"] for p in res.curve] == [2, 4, 6]
+    assert res.curve[-1]["cpu_seconds"] < 0.1 and res.curve[-1]["seconds"] < 0.1
+
+
+def test_resume_refuses_other_settings_but_allows_a_longer_run(tmp_path):
+    from cgm_lite.config import preset as _preset
+    m, s = setup()
+    cfg = _preset("lesson").to_dict()
+    train(m, s, CFG, out_dir=tmp_path, progress=False, extra={"run_config": cfg})
+    other = _preset("lesson").override({"iql": {"expectile": 0.9}}).to_dict()
+    with pytest.raises(ValueError, match=r"other settings \(iql.expectile: 0.7 in the checkpoint, 0.9 now\)"):
+        train(m, s, CFG, out_dir=tmp_path, progress=False, extra={"run_config": other})
+    longer = _preset("lesson").override({"train": {"steps": 99}}).to_dict()
+    train(m, s, CFG, out_dir=tmp_path, progress=False, extra={"run_config": longer})  # accepted

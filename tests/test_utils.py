@@ -1,4 +1,7 @@
+import io
 import json
+import re
+import sys
 
 import numpy as np
 import pytest
@@ -94,3 +97,71 @@ def test_check_arg_bad_choice_lists_the_choices_and_the_hint():
     with pytest.raises(ValueError) as e:
         utils.check_arg("sigma", 1.0, lo=0.0, hi=1.0, lo_open=True, hi_open=True, what="0.5 = mean")
     assert str(e.value) == "sigma must be a number in (0.0, 1.0) (0.5 = mean), got 1.0"
+
+
+# ----------------------------------------------------------------------------- progress for logs
+
+LINE = re.compile(r"^train: (\d+)/(\d+) \((\d+)%\), [\d.]+/s, [\d.na]+ min left(.*)$")
+
+
+@pytest.mark.parametrize("total", [100, 1000, 37])
+def test_line_progress_writes_a_line_every_5_percent(total):
+    buf = io.StringIO()
+    bar = utils.LineProgress(total, desc="train", file=buf)
+    for _ in range(total):
+        bar.update(1)
+    bar.close()
+    lines = buf.getvalue().splitlines()
+    assert 19 <= len(lines) <= 21  # 5 %, 10 %, ... 100 %
+    parsed = [LINE.match(ln) for ln in lines]
+    assert all(parsed), lines
+    done = [int(m.group(1)) for m in parsed]
+    assert done == sorted(done) and done[-1] == total and int(parsed[-1].group(3)) == 100
+    pct = [100 * d / total for d in done]
+    assert all(b - a <= 5 + 100 / total for a, b in zip([0] + pct, pct))  # no gap much over 5 %
+    assert all("left" in ln for ln in lines)
+
+
+def test_line_progress_resumed_counts_from_initial_and_shows_the_postfix():
+    buf = io.StringIO()
+    bar = utils.LineProgress(200, initial=100, desc="train", file=buf)
+    bar.set_postfix(loss="0.1234", score=7)
+    for _ in range(100):
+        bar.update(1)
+    lines = buf.getvalue().splitlines()
+    assert 9 <= len(lines) <= 11  # from 50 % to 100 %
+    assert lines[0].startswith("train: 110/200 (55%)") and lines[-1].startswith("train: 200/200 (100%)")
+    assert lines[-1].endswith("min left, loss=0.1234, score=7") and "0.0 min left" in lines[-1]
+
+
+def test_line_progress_big_steps_and_the_default_file(capsys):
+    bar = utils.LineProgress(10, desc="x")
+    bar.update(3)  # 30 %: one line, not six
+    bar.update(7)
+    err = capsys.readouterr().err.splitlines()
+    assert [ln.split(" (")[0] for ln in err] == ["x: 3/10", "x: 10/10"]
+
+
+def test_progress_bar_is_lines_in_a_log_and_tqdm_on_a_terminal(monkeypatch):
+    from tqdm.auto import tqdm
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    monkeypatch.delitem(sys.modules, "ipykernel", raising=False)
+    monkeypatch.setattr(sys, "stderr", io.StringIO())  # a log file or a pipe
+    bar = utils.progress_bar(50, 10, "fit")
+    assert isinstance(bar, utils.LineProgress) and (bar.total, bar.n, bar.desc) == (50, 10, "fit")
+    off = utils.progress_bar(50, disable=True)
+    assert isinstance(off, tqdm) and off.disable
+    off.close()
+    monkeypatch.setattr(sys, "stderr", Tty())  # a terminal
+    bar = utils.progress_bar(50, 0, "fit")
+    assert isinstance(bar, tqdm) and not isinstance(bar, utils.LineProgress)
+    bar.close()
+    monkeypatch.setattr(sys, "stderr", io.StringIO())
+    monkeypatch.setitem(sys.modules, "ipykernel", object())  # in a notebook
+    bar = utils.progress_bar(50, 0, "fit")
+    assert isinstance(bar, tqdm)
+    bar.close()

@@ -16,11 +16,10 @@ from typing import Callable
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import tqdm
 
 from cgm_lite.data.normalizer import ObsNormalizer
 from cgm_lite.layers import mlp
-from cgm_lite.utils import atomic_write_bytes, check_arg
+from cgm_lite.utils import atomic_write_bytes, check_arg, progress_bar
 
 
 def check_sigma(sigma, name: str = "sigma") -> float:
@@ -168,8 +167,8 @@ def fit_expectile(model: nn.Module, inputs: torch.Tensor, targets: Callable[[tor
     rng = np.random.default_rng(seed)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     losses = np.empty(cfg.steps)
-    bar = tqdm(range(cfg.steps), desc=desc, disable=not progress, mininterval=0.5)
-    for step in bar:
+    bar = progress_bar(cfg.steps, 0, desc, disable=not progress)
+    for step in range(cfg.steps):
         idx = torch.from_numpy(rng.integers(0, len(inputs), cfg.batch_size))
         with torch.no_grad():
             y = targets(idx)
@@ -180,6 +179,8 @@ def fit_expectile(model: nn.Module, inputs: torch.Tensor, targets: Callable[[tor
         if after_step is not None:
             after_step()
         losses[step] = loss.item()
+        bar.update(1)
         if progress and step % 200 == 0:
             bar.set_postfix(loss=f"{losses[step]:.4g}")
+    bar.close()
     return losses

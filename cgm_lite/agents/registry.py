@@ -1,12 +1,18 @@
-"""The one registry of algorithms: what each ``--algo`` trains, on which conditioning, and with which model.
+"""The one registry of algorithms: what each ``--algo`` trains, on which conditioning and batches, with
+which model. Training (:mod:`cgm_lite.experiments.pipeline`) and evaluation read everything from here.
 
-    cgm       advantages AE_t from the advantage module (Eq. 2-7), model CGM (Eq. 8-16)
-    cgm-noae  returns-to-go instead of AE (the paper's ablation I), model CGM
-    dt        returns-to-go, Decision Transformer
-    bc        no conditioning, an MLP (context 1)
+    algo      conditioning   batches       model
+    cgm       advantage      windows       CGM (Eq. 8-16), AE labels from the advantage module (Eq. 2-7)
+    cgm-noae  rtg            windows       CGM on returns-to-go (the paper's ablation I)
+    dt        rtg            windows       Decision Transformer (Chen et al. 2021)
+    act       advantage      windows       DT's network on the AE labels and c(s): ACT's transformer actor
+    bc        none           transitions   MLP s -> a
+    rvs       avg-rtg        transitions   RvS-R: MLP (s, average reward to go) -> a
+    iql       none           transitions   Implicit Q-Learning
+    cql       none           transitions   Conservative Q-Learning
 
-``build_model(algo, cfg)`` makes the model; :func:`model_config` turns a preset's MDIConfig into the
-algorithm's (conditioning, scale, context). Training and evaluation read everything else from here.
+The settings each one trains with are the preset's, with the algorithm's recipe applied
+(:data:`cgm_lite.config.RECIPES`).
 """
 from __future__ import annotations
 
@@ -16,8 +22,11 @@ from typing import Callable
 from torch import nn
 
 from cgm_lite.agents.bc import BCPolicy
+from cgm_lite.agents.cql import CQL
 from cgm_lite.agents.dt import DecisionTransformer
-from cgm_lite.config import MDIConfig
+from cgm_lite.agents.iql import IQL
+from cgm_lite.agents.rvs import RvSPolicy
+from cgm_lite.config import RunConfig
 from cgm_lite.mdi.cgm import CGM
 from cgm_lite.utils import check_arg
 
@@ -27,17 +36,34 @@ RTG_SCALE = 1000.0  # DT divides returns-to-go by ~1000 before embedding them
 @dataclass(frozen=True)
 class Algo:
     """One entry of the registry."""
-    model: Callable[[MDIConfig], nn.Module]   # the network class
-    conditioning: str                         # "advantage" | "rtg" | "none" (MDIConfig.conditioning)
-    overrides: dict                           # MDIConfig fields this algorithm always sets
+    build: Callable[[RunConfig, int, int], nn.Module]  # (config, obs_dim, act_dim) -> the network
+    conditioning: str      # "advantage" (c(s) at test time) | "rtg" (R_1 = target, R_t+1 = R_t - r_t)
+                           # | "avg-rtg" (a constant target) | "none"
+    batches: str           # "windows" (K steps, cgm_lite.mdi.windows) | "transitions" (cgm_lite.data.transitions)
+    section: str | None    # the RunConfig section of its own settings (reward_scale there), if any
     description: str
 
 
+def _seq(model_cls, conditioning: str, cond_scale: float = 1.0):
+    return lambda cfg, o, a: model_cls(cfg.model.sized(o, a, conditioning=conditioning, cond_scale=cond_scale))
+
+
 ALGOS: dict[str, Algo] = {
-    "cgm": Algo(CGM, "advantage", {}, "CGM: advantage-conditioned MDI model (the paper)"),
-    "cgm-noae": Algo(CGM, "rtg", {"cond_scale": RTG_SCALE}, "CGM conditioned on return-to-go (ablation I)"),
-    "dt": Algo(DecisionTransformer, "rtg", {"cond_scale": RTG_SCALE}, "Decision Transformer"),
-    "bc": Algo(BCPolicy, "none", {"context": 1}, "behaviour cloning (MLP)"),
+    "cgm": Algo(_seq(CGM, "advantage"), "advantage", "windows", None,
+                "CGM: advantage-conditioned MDI model (the paper)"),
+    "cgm-noae": Algo(_seq(CGM, "rtg", RTG_SCALE), "rtg", "windows", None,
+                     "CGM conditioned on return-to-go (ablation I)"),
+    "dt": Algo(_seq(DecisionTransformer, "rtg", RTG_SCALE), "rtg", "windows", None, "Decision Transformer"),
+    "act": Algo(_seq(DecisionTransformer, "advantage"), "advantage", "windows", None,
+                "ACT-style: DT's network conditioned on advantages and c(s)"),
+    "bc": Algo(lambda cfg, o, a: BCPolicy(cfg.mlp.sized(o, a)), "none", "transitions", None,
+               "behaviour cloning (MLP)"),
+    "rvs": Algo(lambda cfg, o, a: RvSPolicy(cfg.mlp.sized(o, a)), "avg-rtg", "transitions", None,
+                "RvS-R: MLP conditioned on the average reward to go"),
+    "iql": Algo(lambda cfg, o, a: IQL(cfg.mlp.sized(o, a), cfg.iql), "none", "transitions", "iql",
+                "Implicit Q-Learning"),
+    "cql": Algo(lambda cfg, o, a: CQL(cfg.mlp.sized(o, a), cfg.cql), "none", "transitions", "cql",
+                "Conservative Q-Learning"),
 }
 
 
@@ -47,12 +73,6 @@ def algo_spec(name: str) -> Algo:
     return ALGOS[name]
 
 
-def model_config(algo: str, cfg: MDIConfig, obs_dim: int, act_dim: int) -> MDIConfig:
-    """``cfg`` (a preset's model settings) sized for the data and set up for ``algo``."""
-    spec = algo_spec(algo)
-    return cfg.sized(obs_dim, act_dim, conditioning=spec.conditioning, **spec.overrides)
-
-
-def build_model(algo: str, cfg: MDIConfig) -> nn.Module:
-    """The network of ``algo`` for a sized config."""
-    return algo_spec(algo).model(cfg)
+def build_model(algo: str, cfg: RunConfig, obs_dim: int, act_dim: int) -> nn.Module:
+    """The network of ``algo`` for data with ``obs_dim`` observations and ``act_dim`` actions."""
+    return algo_spec(algo).build(cfg, obs_dim, act_dim)

@@ -1,26 +1,52 @@
 """The command line: ``python -m cgm_lite <command>``; each command lives in the module of its stage:
 ``doctor`` (cli/doctor.py), ``datasets`` (cli/datasets.py), ``train | evaluate | pipeline`` (cli/agents.py).
+
+Only the chosen command's module is imported, and only its arguments are built: ``--help`` and
+``datasets list`` do not wait for torch (the training commands need it, and import it).
 """
 from __future__ import annotations
 
 import argparse
 import sys
 
-from cgm_lite.cli import agents, datasets, doctor
+COMMANDS = {
+    "doctor": "check versions, the GL backend, torch threads and rendering",
+    "datasets": "list, describe or generate the offline datasets",
+    "train": "train one agent; re-run the same command to resume",
+    "evaluate": "run a checkpoint in MuJoCo: raw and D4RL-normalised returns",
+    "pipeline": "value fit -> relabel -> predictor -> train -> evaluate, in one command",
+}
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_module(command: str):
+    """The module that implements ``command`` (imported here, when that command is asked for)."""
+    if command == "doctor":
+        from cgm_lite.cli import doctor
+        return doctor
+    if command == "datasets":
+        from cgm_lite.cli import datasets
+        return datasets
+    from cgm_lite.cli import agents  # torch, the models and MuJoCo: only for train / evaluate / pipeline
+    return agents
+
+
+def build_parser(argv=None) -> argparse.ArgumentParser:
+    """The parser; the arguments of the command named in ``argv`` only (the others stay empty)."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    chosen = next((a for a in argv if a in COMMANDS), None)
     ap = argparse.ArgumentParser(prog="python -m cgm_lite",
                                  description="The CGM workbook's command line (see README).")
     sub = ap.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
-    for module in (doctor, datasets, agents):
-        module.register(sub)
+    for name, text in COMMANDS.items():
+        p = sub.add_parser(name, help=text, description=text)
+        if name == chosen:
+            command_module(name).add_arguments(name, p)
     return ap
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser(argv).parse_args(argv)
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as e:  # bad input: say what was wrong, no traceback

@@ -22,7 +22,8 @@ from cgm_lite.utils import atomic_write_json
 ALIASES = {"--steps": "train.steps", "--lam": "gae.lam", "--bf16": "train.bf16"}
 
 
-def register(sub) -> None:
+def add_arguments(command: str, p) -> None:
+    """The arguments of ``train``, ``evaluate`` or ``pipeline`` on their subparser ``p``."""
     def add_run_args(p, algo_default=None):
         p.add_argument("--dataset", required=True, help="e.g. hopper-medium-replay (see `datasets list`)")
         p.add_argument("--algo", default=algo_default, required=algo_default is None, choices=list(ALGOS),
@@ -33,31 +34,36 @@ def register(sub) -> None:
         p.add_argument("--seed", type=int, default=0, help="seeds the fits, the model and the batches")
         p.add_argument("--out", type=Path, default=None,
                        help="run folder (default runs/<dataset>-<algo>-<preset>-seed<seed>)")
+        p.add_argument("--eval-every", type=int, default=0,
+                       help="evaluate every N updates (10 episodes) for a learning curve in the checkpoint")
         add_config_flags(p, ALIASES)
 
-    t = sub.add_parser("train", help="train one agent; re-run the same command to resume")
-    add_run_args(t)
-    t.set_defaults(func=lambda a: _train(a) and 0)
-
-    e = sub.add_parser("evaluate", help="run a checkpoint in MuJoCo: raw and D4RL-normalised returns")
-    e.add_argument("--checkpoint", type=Path, required=True)
-    e.add_argument("--episodes", type=int, default=10)
-    e.add_argument("--seed", type=int, default=100)
-    e.add_argument("--sequential", action="store_true", help="one episode at a time (slower)")
-    e.add_argument("--json", type=Path, default=None, help="also write the result here")
-    e.set_defaults(func=_evaluate)
-
-    p = sub.add_parser("pipeline", help="value fit -> relabel -> predictor -> train CGM -> evaluate")
-    add_run_args(p, algo_default="cgm")
-    p.add_argument("--episodes", type=int, default=10)
-    p.set_defaults(func=_pipeline)
+    if command == "train":
+        add_run_args(p)
+        p.set_defaults(func=lambda a: _train(a) and 0)
+    elif command == "evaluate":
+        p.add_argument("--checkpoint", type=Path, required=True)
+        p.add_argument("--episodes", type=int, default=10)
+        p.add_argument("--seed", type=int, default=100)
+        p.add_argument("--sequential", action="store_true", help="one episode at a time (slower)")
+        p.add_argument("--json", type=Path, default=None, help="also write the result here")
+        p.set_defaults(func=_evaluate)
+    else:
+        add_run_args(p, algo_default="cgm")
+        p.add_argument("--episodes", type=int, default=10)
+        p.set_defaults(func=_pipeline)
 
 
 def _train(args):
-    cfg = preset(args.preset).override(config_changes(args))
+    cfg = preset(args.preset, args.algo).override(config_changes(args))
+    if args.eval_every < 0:
+        raise ValueError(f"--eval-every must be >= 0 (0: no learning curve), got {args.eval_every}")
     ds = load_dataset(args.dataset, size=args.size, seed=0)
     out = args.out or Path("runs") / f"{args.dataset}-{args.algo}-{args.preset}-seed{args.seed}"
-    res = train_agent(ds, args.algo, cfg, seed=args.seed, out_dir=out)
+    res = train_agent(ds, args.algo, cfg, seed=args.seed, out_dir=out, eval_every=args.eval_every)
+    for p in res.curve:
+        print(f"  update {p['step']:>7d}: normalised {p['normalized_mean']:6.1f} +- {p['normalized_std']:5.1f}"
+              f"  ({p['cpu_seconds'] / 60:.1f} CPU-min)")
     print(f"trained {args.algo} for {res.steps} updates; checkpoint {res.checkpoint}")
     return res.checkpoint
 

@@ -6,8 +6,7 @@ import json
 from cgm_lite.data import regenerated as data
 
 
-def register(sub) -> None:
-    p = sub.add_parser("datasets", help="list, describe or generate the offline datasets")
+def add_arguments(command: str, p) -> None:
     dsub = p.add_subparsers(dest="action", metavar="ACTION")
     dsub.required = True
     dsub.add_parser("list", help="every dataset name, and whether it is cached").set_defaults(func=_list)

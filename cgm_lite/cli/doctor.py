@@ -9,8 +9,7 @@ from importlib.metadata import PackageNotFoundError, version
 import cgm_lite
 from cgm_lite import glbackend
 
-def register(sub) -> None:
-    doc = sub.add_parser("doctor", help="check versions, the GL backend, torch threads and rendering")
+def add_arguments(command: str, doc) -> None:
     doc.add_argument("--no-render", action="store_true", help="do not require off-screen rendering")
     doc.set_defaults(func=lambda a: run(check_render=not a.no_render))
 

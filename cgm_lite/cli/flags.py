@@ -44,6 +44,8 @@ def _parser_for(tp):
         return {"type": lambda s: _number_or_word(s)}
     if set(args) == {str, type(None)}:  # e.g. ablation: a letter or none
         return {"type": lambda s: None if s.lower() == "none" else s}
+    if set(args) == {float, type(None)}:  # e.g. grad_clip: a number or none
+        return {"type": lambda s: None if s.lower() == "none" else float(s)}
     raise TypeError(f"no command-line parser for the type {tp}")
 
 
@@ -55,7 +57,7 @@ def _number_or_word(text: str):
 
 
 # fields the data or --algo set (see cgm_lite.agents.registry), not a flag
-SKIP = {"model": {"obs_dim", "act_dim", "conditioning", "cond_scale"}}
+SKIP = {"model": {"obs_dim", "act_dim", "conditioning", "cond_scale"}, "mlp": {"obs_dim", "act_dim"}}
 
 
 def add_config_flags(parser: argparse.ArgumentParser, aliases: dict[str, str] | None = None) -> None:

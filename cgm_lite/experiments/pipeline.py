@@ -2,9 +2,10 @@
 
     python -m cgm_lite pipeline --dataset hopper-medium-replay --preset lesson
 
-Each algorithm of :mod:`cgm_lite.agents.registry` differs only in its conditioning column and model. The
-checkpoint written by :func:`train_agent` holds the model *and* what the test-time loop needs (the
-observation normaliser, the predictor c(s) or the return target), so ``evaluate`` needs nothing else.
+Each algorithm of :mod:`cgm_lite.agents.registry` differs only in its conditioning column, its batches
+and its model. The checkpoint written by :func:`train_agent` holds the model *and* what the test-time
+loop needs (the observation normaliser, the predictor c(s) or the return target), so ``evaluate`` needs
+nothing else; with ``eval_every`` it also holds the learning curve.
 """
 from __future__ import annotations
 
@@ -16,17 +17,20 @@ import torch
 
 from cgm_lite.advantage.gae import AEDataset, relabel, returns_to_go
 from cgm_lite.advantage.predictor import Predictor, fit_predictor
-from cgm_lite.advantage.value import fit_value
-from cgm_lite.agents.registry import algo_spec, build_model, model_config
-from cgm_lite.config import MDIConfig, RunConfig, preset
+from cgm_lite.advantage.value import act_reward_scale, fit_value
+from cgm_lite.agents.registry import algo_spec, build_model
+from cgm_lite.agents.rvs import average_rewards_to_go, target_omega
+from cgm_lite.config import RunConfig, preset
 from cgm_lite.data.normalizer import ObsNormalizer
-from cgm_lite.experiments.rollout import Agent
+from cgm_lite.data.transitions import TransitionSampler
+from cgm_lite.experiments.rollout import Agent, evaluate
 from cgm_lite.experiments.train import TrainResult, load_checkpoint, train
 from cgm_lite.mdi.windows import WindowSampler
 
 # DT's usual evaluation targets for D4RL's -v2 data (the DT paper); the CGM paper's Table 5 values are
 # not in our copy of the text.
 TARGET_RETURN = {"Hopper-v5": 3600.0, "HalfCheetah-v5": 12000.0, "Walker2d-v5": 5000.0}
+EVAL_SEED = 100  # evaluation episodes use reset seeds 100, 101, ... (training seeds never reach them)
 
 
 def advantage_stage(dataset, cfg: RunConfig, seed: int = 0, normalizer: ObsNormalizer | None = None,
@@ -49,37 +53,58 @@ def dataset_fingerprint(dataset) -> str:
 
 
 def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
-                out_dir: str | Path = "runs/agent", progress: bool = True,
-                stop_after: int | None = None) -> TrainResult:
-    """Train ``algo`` on ``dataset`` with ``cfg`` (default: the lesson preset); ``out_dir/checkpoint.pt``
-    holds an agent :func:`load_agent` reads.
+                out_dir: str | Path = "runs/agent", progress: bool = True, stop_after: int | None = None,
+                eval_every: int = 0, eval_episodes: int = 10) -> TrainResult:
+    """Train ``algo`` on ``dataset`` with ``cfg`` (default: the lesson preset with ``algo``'s recipe);
+    ``out_dir/checkpoint.pt`` holds an agent :func:`load_agent` reads.
 
-    Re-running with the same ``out_dir`` resumes the training (the advantage stage is recomputed with
-    the same seed, hence the same labels).
+    ``eval_every`` > 0: every that many updates (and at the end) the agent plays ``eval_episodes``
+    episodes (reset seeds from :data:`EVAL_SEED`) and the normalised score joins the learning curve
+    (``TrainResult.curve``, also in the checkpoint). Re-running with the same ``out_dir`` resumes the
+    training (the advantage stage is recomputed with the same seed, hence the same labels).
     """
-    cfg = preset("lesson") if cfg is None else cfg
+    cfg = preset("lesson", algo) if cfg is None else cfg
     spec = algo_spec(algo)
     if spec.conditioning == "rtg" and dataset.env_id not in TARGET_RETURN:
         raise ValueError(f"dataset env {dataset.env_id!r} has no target return; known: {sorted(TARGET_RETURN)}")
-    mcfg = model_config(algo, cfg.model, dataset.obs_dim, dataset.act_dim)
     normalizer = ObsNormalizer.from_dataset(dataset)  # one set of statistics for V, c(s) and the policy
     extra = {"algo": algo, "env_id": dataset.env_id, "dataset": dataset.name,
              "dataset_fingerprint": dataset_fingerprint(dataset), "preset": cfg.preset,
-             "run_config": cfg.to_dict(), "normalizer": normalizer.state_dict()}
+             "run_config": cfg.to_dict(), "obs_dim": dataset.obs_dim, "act_dim": dataset.act_dim,
+             "normalizer": normalizer.state_dict()}
+    predictor, target = None, None
     if spec.conditioning == "advantage":
-        ae, pred = advantage_stage(dataset, cfg, seed, normalizer, progress)
+        ae, predictor = advantage_stage(dataset, cfg, seed, normalizer, progress)
         cond = ae.advantages
-        extra |= {"predictor": pred.to_blob(), "adv_factor": float(ae.adv_factor)}
+        extra |= {"predictor": predictor.to_blob(), "adv_factor": float(ae.adv_factor)}
     elif spec.conditioning == "rtg":
-        cond = returns_to_go(dataset.rewards, dataset.terminals, dataset.timeouts)
-        extra["target_return"] = TARGET_RETURN[dataset.env_id]
+        cond, target = returns_to_go(dataset.rewards, dataset.terminals, dataset.timeouts), \
+            TARGET_RETURN[dataset.env_id]
+    elif spec.conditioning == "avg-rtg":
+        cond, target = average_rewards_to_go(dataset), target_omega(dataset)
     else:
         cond = np.zeros(len(dataset), np.float32)
-    sampler = WindowSampler(dataset, cond=cond, context=mcfg.context, seed=seed, normalizer=normalizer)
+    if target is not None:
+        extra["target_return"] = float(target)
+    if spec.batches == "windows":
+        sampler = WindowSampler(dataset, cond=cond, context=cfg.model.context, seed=seed, normalizer=normalizer)
+    else:
+        scale = getattr(getattr(cfg, spec.section), "reward_scale", 1.0) if spec.section else 1.0
+        scale = act_reward_scale(dataset) if scale == "act" else float(scale)
+        sampler = TransitionSampler(dataset, seed, normalizer, scale, cond)
     torch.manual_seed(seed)
-    model = build_model(algo, mcfg)
+    model = build_model(algo, cfg, dataset.obs_dim, dataset.act_dim)
+    if spec.conditioning == "avg-rtg":  # RvS: omega enters the MLP divided by its spread in the data
+        model.cond_scale.fill_(float(np.std(cond)) or 1.0)
+    context = cfg.model.context if spec.batches == "windows" else 1
+
+    def score(model, step):
+        agent = Agent(algo, model, normalizer, context, dataset.env_id, predictor=predictor, target_return=target)
+        s = evaluate(agent, episodes=eval_episodes, seed=EVAL_SEED).summary()
+        return {k: round(s[k], 3) for k in ("normalized_mean", "normalized_std", "return_mean", "length_mean")}
+
     return train(model, sampler, cfg.train, seed=seed, out_dir=out_dir, progress=progress, extra=extra,
-                 stop_after=stop_after)
+                 stop_after=stop_after, evaluate=score if eval_every else None, eval_every=eval_every)
 
 
 def load_agent(path: str | Path, env_id: str | None = None) -> Agent:
@@ -90,14 +115,15 @@ def load_agent(path: str | Path, env_id: str | None = None) -> Agent:
         raise ValueError(f"{path} is a training checkpoint without an agent (not made by train_agent)")
     if env_id is not None and extra["env_id"] != env_id:
         raise ValueError(f"{path} was trained for {extra['env_id']}, not {env_id}")
-    cfg = MDIConfig(**state["model_config"])
-    model = build_model(extra["algo"], cfg)
+    cfg = RunConfig.from_dict(extra["run_config"])
+    model = build_model(extra["algo"], cfg, extra["obs_dim"], extra["act_dim"])
     model.load_state_dict(state["model"])
     model.eval()
-    normalizer = ObsNormalizer.identity(cfg.obs_dim)
+    normalizer = ObsNormalizer.identity(extra["obs_dim"])
     normalizer.load_state_dict(extra["normalizer"])
     predictor = Predictor.from_blob(extra["predictor"], str(path)) if "predictor" in extra else None
-    return Agent(extra["algo"], model, normalizer, cfg.context, extra["env_id"], predictor=predictor,
+    context = cfg.model.context if algo_spec(extra["algo"]).batches == "windows" else 1
+    return Agent(extra["algo"], model, normalizer, context, extra["env_id"], predictor=predictor,
                  target_return=extra.get("target_return"),
                  info={k: extra[k] for k in ("dataset", "dataset_fingerprint", "preset") if k in extra}
                  | {"steps": state["step"]})

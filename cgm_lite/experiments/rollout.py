@@ -3,8 +3,9 @@
 At every step t of an episode:
     CGM        c(s_t) -> AE_t (the predictor of Eq. 7); the model reads the last K (AE, s, a) and gives a_t
     CGM No-AE  the conditioning is a return-to-go: R_1 = target, R_{t+1} = R_t - r_t (DT's loop)
-    DT         the same decreasing return-to-go loop
-    BC         a_t = pi(s_t)
+    DT         the same decreasing return-to-go loop (ACT: DT's network, fed c(s_t) like CGM)
+    RvS        a_t = pi(s_t, omega) with a constant target omega (the average reward still to come)
+    BC, IQL, CQL   a_t = pi(s_t)
 then the env steps. ``evaluate`` runs E episodes *batched*: E envs advance in lockstep and one model call
 serves all that are still running, which is what makes evaluation several times faster than running the
 episodes one after the other (``batched=False``).
@@ -35,15 +36,16 @@ class Agent:
     context: int
     env_id: str
     predictor: object | None = None        # CGM: anything with .predict(raw_obs (E, obs)) -> (E,)
-    target_return: float | None = None     # return-conditioned agents: the return-to-go of step 1
+    target_return: float | None = None     # return-conditioned agents: the return-to-go of step 1 (RvS: omega)
     info: dict = field(default_factory=dict)
 
     def __post_init__(self):
-        self.conditioning = algo_spec(self.algo).conditioning
+        spec = algo_spec(self.algo)
+        self.conditioning, self.batches = spec.conditioning, spec.batches
         if self.conditioning == "advantage" and self.predictor is None:
             raise ValueError(f"a {self.algo} agent needs its predictor c(s) (Eq. 7) to supply advantages")
-        if self.conditioning == "rtg" and self.target_return is None:
-            raise ValueError(f"a {self.algo} agent needs a target_return for its return-to-go loop")
+        if self.conditioning in ("rtg", "avg-rtg") and self.target_return is None:
+            raise ValueError(f"a {self.algo} agent needs a target_return for its return-conditioned loop")
 
 
 @dataclass
@@ -62,8 +64,9 @@ class EvalResult:
 @torch.inference_mode()
 def act(agent: Agent, states, actions, conds, t: int) -> np.ndarray:
     """a_t for a batch of E episodes that are all at step t, from their histories (E, >=t+1, ...)."""
-    if agent.conditioning == "none":
-        return agent.model(torch.from_numpy(agent.normalizer.transform(states[:, t]))).numpy()
+    if agent.batches == "transitions":  # an MLP agent: the current state (and its target) only
+        s = torch.from_numpy(agent.normalizer.transform(states[:, t]))
+        return agent.model.act(s, torch.from_numpy(np.ascontiguousarray(conds[:, t]))).numpy()
     K = agent.context
     lo = max(0, t + 1 - K)
     n = t + 1 - lo
@@ -103,7 +106,7 @@ def _run(agent: Agent, seeds: list[int], max_steps: int, record_states: bool):
         states[i, 0] = env.reset(seed=sd)[0]
         if record_states:
             qpos[i].append(env.unwrapped.data.qpos.copy())
-    if agent.conditioning == "rtg":
+    if agent.conditioning in ("rtg", "avg-rtg"):
         conds[:, 0] = agent.target_return
     alive = np.ones(E, bool)
     for t in range(limit):
@@ -119,7 +122,8 @@ def _run(agent: Agent, seeds: list[int], max_steps: int, record_states: bool):
             returns[i] += r
             lengths[i] += 1
             states[i, t + 1] = nxt
-            conds[i, t + 1] = conds[i, t] - r  # R_{t+1} = R_t - r_t (read by the RTG loop only)
+            # R_{t+1} = R_t - r_t in the RTG loop; RvS's omega stays; c(s) overwrites it for CGM / ACT
+            conds[i, t + 1] = conds[i, t] - (r if agent.conditioning == "rtg" else 0.0)
             if record_states:
                 qpos[i].append(envs[i].unwrapped.data.qpos.copy())
             if term or trunc:

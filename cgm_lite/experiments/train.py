@@ -16,36 +16,59 @@ from __future__ import annotations
 
 import io
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm.auto import tqdm
-
 from cgm_lite.config import TrainConfig
-from cgm_lite.utils import atomic_write_bytes
+from cgm_lite.utils import atomic_write_bytes, progress_bar
 
-CHECKPOINT_FORMAT = "cgm_lite-checkpoint-2"  # 2: RunConfig, one normaliser, the predictor as a blob
+CHECKPOINT_FORMAT = "cgm_lite-checkpoint-3"  # 3: every algorithm of the registry, learning curves
 
 
 def make_optimizer(model: torch.nn.Module, cfg: TrainConfig):
-    """AdamW with the paper's betas and weight decay, and a linear warm-up to ``cfg.lr``."""
-    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
+    """AdamW with the paper's betas and weight decay, and a linear warm-up to ``cfg.lr``.
+
+    A model with several networks may say how their learning rates relate: ``model.optimizer_groups()``
+    returns ``[{"params": ..., "lr_scale": 0.1}, ...]`` (CQL's slower actor); the default is one group.
+    """
+    groups = model.optimizer_groups() if hasattr(model, "optimizer_groups") else [{"params": model.parameters()}]
+    groups = [{"params": list(g["params"]), "lr": cfg.lr * g.get("lr_scale", 1.0)} for g in groups]
+    opt = torch.optim.AdamW(groups, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay)
     warm = max(cfg.warmup_steps, 1)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / warm))
     return opt, sched
 
 
+def update_step(model: torch.nn.Module, batch, opt, sched, cfg: TrainConfig) -> torch.Tensor:
+    """One update: ``model.loss(batch)`` (bf16 autocast if ``cfg.bf16``), backward, gradient-norm clip,
+    optimiser and schedule step, then ``model.after_update()`` if the model has one (Polyak targets).
+    Returns the loss (detached)."""
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+        loss = model.loss(batch)
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    if cfg.grad_clip is not None:
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+    opt.step()
+    sched.step()
+    if hasattr(model, "after_update"):
+        model.after_update()
+    return loss.detach()
+
+
 def save_checkpoint(path: str | Path, model, opt, sched, sampler, step: int, cfg: TrainConfig, seed: int,
-                    losses: list[float], extra: dict | None = None) -> Path:
+                    losses: list[float], extra: dict | None = None, curve: list | None = None,
+                    clock: dict | None = None) -> Path:
     """Write a resumable checkpoint atomically (loadable with ``torch.load(weights_only=True)``)."""
     state = {"format": CHECKPOINT_FORMAT, "step": int(step), "train_config": asdict(cfg), "seed": int(seed),
              "model_class": type(model).__name__,
              "model_config": model.cfg.to_dict() if hasattr(model, "cfg") else {},
              "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
              "rng": {"numpy": sampler.rng.bit_generator.state, "torch": torch.get_rng_state()},
-             "losses": [float(x) for x in losses], "extra": extra or {}}
+             "losses": [float(x) for x in losses], "extra": extra or {}, "curve": list(curve or []),
+             "clock": dict(clock or {"seconds": 0.0, "cpu_seconds": 0.0})}
     buf = io.BytesIO()
     torch.save(state, buf)
     atomic_write_bytes(path, buf.getvalue())
@@ -82,29 +105,50 @@ def check_compatible(state: dict, model, what: str = "checkpoint") -> None:
         raise ValueError(f"the {what} was made for another model: " + "; ".join(diffs))
 
 
+# settings a resumed run may change: how long it trains, how often it saves and reports
+RESUMABLE_CHANGES = {("train", "steps"), ("train", "checkpoint_every"), ("train", "log_every")}
+
+
+def check_same_settings(saved: dict | None, given: dict | None, ckpt) -> None:
+    """Refuse to resume a run with other settings than it started with (a longer run is allowed)."""
+    if not saved or not given:
+        return
+    diffs = [f"{sec}.{k}: {saved[sec].get(k)!r} in the checkpoint, {v!r} now"
+             for sec, fields_ in given.items() if isinstance(fields_, dict) and sec in saved
+             for k, v in fields_.items() if (sec, k) not in RESUMABLE_CHANGES and saved[sec].get(k) != v]
+    if diffs:
+        raise ValueError(f"{ckpt} was trained with other settings (" + "; ".join(diffs) + "): resume it with "
+                         "the same ones or choose another out_dir (nothing is overwritten)")
+
+
 @dataclass
 class TrainResult:
     steps: int
     losses: list[float]
-    seconds: float
+    seconds: float                 # wall time of this call
     checkpoint: Path | None
+    curve: list = field(default_factory=list)  # the evaluations along the run (see train's ``evaluate``)
 
 
 def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_dir: str | Path | None = None,
           resume: bool = True, progress: bool = True, extra: dict | None = None,
-          stop_after: int | None = None) -> TrainResult:
-    """Minimise ``model.loss(batch)`` (Eq. 16 for CGM) over windows drawn by ``sampler``.
+          stop_after: int | None = None, evaluate=None, eval_every: int = 0) -> TrainResult:
+    """Minimise ``model.loss(batch)`` (Eq. 16 for CGM) over batches drawn by ``sampler``.
 
     ``out_dir``: where ``checkpoint.pt`` lives (None: no checkpoints). ``resume``: continue from an
     existing checkpoint there (its model must match ``model``). ``stop_after``: stop after this many
     updates of *this call* (as an interruption would), keeping the checkpoint: used by the tests.
+    A model may define ``after_update()`` (run after every optimiser step: Polyak targets).
+    ``evaluate(model, step) -> dict``, called every ``eval_every`` updates and after the last one, gives
+    the learning curve: each point gets ``step``, ``seconds`` and ``cpu_seconds`` of training so far
+    and is stored in the checkpoint, so a resumed run ends with the same curve.
     """
     if not isinstance(cfg, TrainConfig):
         raise ValueError(f"cfg must be a TrainConfig, got {type(cfg).__name__}")
     torch.manual_seed(seed)
     sampler.rng = np.random.default_rng(seed)
     opt, sched = make_optimizer(model, cfg)
-    step, losses = 0, []
+    step, losses, curve, clock = 0, [], [], {"seconds": 0.0, "cpu_seconds": 0.0}
     ckpt = Path(out_dir) / "checkpoint.pt" if out_dir is not None else None
     if ckpt is not None and ckpt.exists():
         if not resume:
@@ -112,6 +156,7 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
                              "(nothing is overwritten)")
         state = load_checkpoint(ckpt)
         check_compatible(state, model)
+        check_same_settings(state["extra"].get("run_config"), (extra or {}).get("run_config"), ckpt)
         if state.get("seed", seed) != seed:
             raise ValueError(f"{ckpt} was trained with seed {state['seed']}, not {seed}: resume it with "
                              "the same seed or choose another out_dir (nothing is overwritten)")
@@ -121,26 +166,45 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
         sampler.rng.bit_generator.state = state["rng"]["numpy"]
         torch.set_rng_state(state["rng"]["torch"])
         step, losses = state["step"], list(state["losses"])
+        curve, clock = list(state.get("curve", [])), dict(state.get("clock", clock))
     model.train()
-    t0, done_here = time.time(), 0
-    bar = tqdm(total=cfg.steps, initial=step, desc=f"training {type(model).__name__}", disable=not progress)
-    save = lambda: ckpt and save_checkpoint(ckpt, model, opt, sched, sampler, step, cfg, seed,  # noqa
-                                            losses, extra)
+    t0, c0, done_here = time.time(), time.process_time(), 0
+    base = dict(clock)
+    bar = progress_bar(cfg.steps, step, f"training {type(model).__name__}", disable=not progress)
+
+    spent = {"seconds": 0.0, "cpu_seconds": 0.0}  # evaluation time of this call: not training time
+
+    def tick():  # training time so far, this call included
+        clock["seconds"] = base["seconds"] + time.time() - t0 - spent["seconds"]
+        clock["cpu_seconds"] = base["cpu_seconds"] + time.process_time() - c0 - spent["cpu_seconds"]
+
+    def save():
+        tick()
+        if ckpt:
+            save_checkpoint(ckpt, model, opt, sched, sampler, step, cfg, seed, losses, extra, curve, clock)
+
+    def point():
+        model.eval()
+        tick()
+        w, c = time.time(), time.process_time()
+        result = evaluate(model, step)
+        spent["seconds"] += time.time() - w
+        spent["cpu_seconds"] += time.process_time() - c
+        curve.append({"step": step, **result, "seconds": round(clock["seconds"], 2),
+                      "cpu_seconds": round(clock["cpu_seconds"], 2)})
+        model.train()
+        bar.set_postfix(score=result.get("normalized_mean"))
+
     try:
         while step < cfg.steps and (stop_after is None or done_here < stop_after):
-            batch = sampler.sample(cfg.batch_size)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
-                loss = model.loss(batch)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            opt.step()
-            sched.step()
+            loss = update_step(model, sampler.sample(cfg.batch_size), opt, sched, cfg)
             step, done_here = step + 1, done_here + 1
             losses.append(float(loss.detach()))
             bar.update(1)
             if step % cfg.log_every == 0:
                 bar.set_postfix(loss=f"{np.mean(losses[-cfg.log_every:]):.4f}")
+            if evaluate is not None and eval_every and (step % eval_every == 0 or step == cfg.steps):
+                point()
             if step % cfg.checkpoint_every == 0:
                 save()
     except KeyboardInterrupt:
@@ -152,4 +216,4 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
     bar.close()
     save()
     model.eval()
-    return TrainResult(step, losses, time.time() - t0, ckpt)
+    return TrainResult(step, losses, time.time() - t0, ckpt, curve)
