@@ -314,6 +314,16 @@ RECIPES: dict[str, dict[str, dict[str, dict]]] = {
 }
 
 
+def check_sized(cfg, kind: type) -> None:
+    """``cfg`` must be a ``kind`` (MDIConfig or MLPConfig) with the data's sizes: a preset's config has
+    obs_dim = act_dim = 0 until ``cfg.sized(obs_dim, act_dim)``."""
+    if not isinstance(cfg, kind):
+        raise ValueError(f"cfg must be an {kind.__name__}, got {type(cfg).__name__}")
+    if cfg.obs_dim < 1 or cfg.act_dim < 1:
+        raise ValueError(f"the config has obs_dim={cfg.obs_dim}, act_dim={cfg.act_dim}: give the data's "
+                         "sizes with cfg.sized(obs_dim, act_dim)")
+
+
 def preset(name: str, algo: str | None = None) -> RunConfig:
     """The RunConfig of a named preset ("lesson" or "paper"), with ``algo``'s recipe applied if given."""
     check_arg("preset", name, choices=tuple(PRESETS))

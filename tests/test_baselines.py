@@ -3,13 +3,13 @@ import numpy as np
 import pytest
 import torch
 
-from cgm_lite.agents.bc import BCPolicy, check_mlp_sized
+from cgm_lite.agents.bc import BCPolicy
+from cgm_lite.config import check_sized
 from cgm_lite.agents.dt import DecisionTransformer
-from cgm_lite.config import MDIConfig, MLPConfig, TrainConfig
+from cgm_lite.config import MDIConfig, MLPConfig
 from cgm_lite.data.transitions import TransitionSampler
-from cgm_lite.experiments.train import make_optimizer, update_step
 from cgm_lite.mdi.windows import WindowBatch
-from tests.toys import mlp_cfg, state_dicts_equal, toy_dataset, transition_batch
+from tests.toys import mlp_cfg, run_updates, state_dicts_equal, toy_dataset, transition_batch
 
 OBS, ACT, K = 4, 2, 6
 
@@ -124,7 +124,7 @@ def test_bc_bad_input():
     with pytest.raises(ValueError, match=r"obs_dim=0, act_dim=0: give the data's sizes with cfg.sized"):
         BCPolicy(MLPConfig())
     with pytest.raises(ValueError, match="obs_dim=4, act_dim=0"):
-        check_mlp_sized(MLPConfig(obs_dim=4))
+        check_sized(MLPConfig(obs_dim=4), MLPConfig)
     with pytest.raises(ValueError, match="hidden must be a positive integer"):
         MLPConfig(hidden=0)
     with pytest.raises(ValueError, match="n_layers must be a positive integer"):
@@ -136,12 +136,7 @@ def test_bc_bad_input():
 def _bc_run(seed, steps=5, ds=None):
     torch.manual_seed(seed)
     bc = BCPolicy(mlp_cfg(obs_dim=5, act_dim=2)).float()  # the sampler's float32
-    sampler = TransitionSampler(ds if ds is not None else toy_dataset(200), seed=seed)
-    tcfg = TrainConfig(lr=1e-3, warmup_steps=0, grad_clip=None)
-    opt, sched = make_optimizer(bc, tcfg)
-    for _ in range(steps):
-        update_step(bc, sampler.sample(16), opt, sched, tcfg)
-    return bc
+    return run_updates(bc, TransitionSampler(ds if ds is not None else toy_dataset(200), seed=seed), steps)
 
 
 def test_bc_is_deterministic_under_a_seed():
@@ -154,9 +149,6 @@ def test_bc_updates_lower_the_loss_on_a_fixed_batch():
     torch.manual_seed(3)
     bc = BCPolicy(mlp_cfg(hidden=32, obs_dim=OBS, act_dim=ACT))
     batch = transition_batch(16, OBS, ACT)
-    tcfg = TrainConfig(lr=3e-3, warmup_steps=0, grad_clip=None, weight_decay=0.0)
-    opt, sched = make_optimizer(bc, tcfg)
     first = bc.loss(batch).item()
-    for _ in range(30):
-        update_step(bc, batch, opt, sched, tcfg)
+    run_updates(bc, batch, 30, lr=3e-3, weight_decay=0.0)
     assert bc.loss(batch).item() < 0.3 * first

@@ -11,7 +11,7 @@ from cgm_lite.agents.cql import CQL, LOG_STD_MAX, LOG_STD_MIN, TanhGaussianActor
 from cgm_lite.config import CQLConfig, MDIConfig, TrainConfig
 from cgm_lite.data.transitions import TransitionSampler
 from cgm_lite.experiments.train import make_optimizer, update_step
-from tests.toys import ACT, OBS, linear, mlp_cfg, state_dicts_equal, toy_dataset, transition_batch
+from tests.toys import ACT, OBS, linear, mlp_cfg, run_updates, state_dicts_equal, toy_dataset, transition_batch
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -209,12 +209,7 @@ def test_act_is_the_deterministic_actor():
 def _run(seed, ds, steps=3):
     torch.manual_seed(seed)
     m = CQL(mlp_cfg(hidden=16), CQLConfig(n_actions=4))
-    sampler = TransitionSampler(ds, seed=seed)
-    tcfg = TrainConfig(lr=1e-3, warmup_steps=0, grad_clip=None)
-    opt, sched = make_optimizer(m, tcfg)
-    for _ in range(steps):
-        update_step(m, sampler.sample(16), opt, sched, tcfg)
-    return m
+    return run_updates(m, TransitionSampler(ds, seed=seed), steps)
 
 
 def test_deterministic_under_a_seed():

@@ -5,10 +5,9 @@ import pytest
 import torch
 
 from cgm_lite.agents.iql import IQL
-from cgm_lite.config import IQLConfig, MDIConfig, TrainConfig
+from cgm_lite.config import IQLConfig, MDIConfig
 from cgm_lite.data.transitions import TransitionSampler
-from cgm_lite.experiments.train import make_optimizer, update_step
-from tests.toys import ACT, OBS, linear, mlp_cfg, state_dicts_equal, toy_dataset, transition_batch
+from tests.toys import ACT, OBS, linear, mlp_cfg, run_updates, state_dicts_equal, toy_dataset, transition_batch
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -121,12 +120,7 @@ def test_polyak_moves_the_targets_by_tau(float64):
 def _run(seed, ds, steps=4):
     torch.manual_seed(seed)
     m = IQL(mlp_cfg(hidden=16))
-    sampler = TransitionSampler(ds, seed=seed)
-    tcfg = TrainConfig(lr=1e-3, warmup_steps=0, grad_clip=None)
-    opt, sched = make_optimizer(m, tcfg)
-    for _ in range(steps):
-        update_step(m, sampler.sample(16), opt, sched, tcfg)
-    return m
+    return run_updates(m, TransitionSampler(ds, seed=seed), steps)
 
 
 def test_deterministic_under_a_seed():
@@ -144,11 +138,8 @@ def test_updates_lower_the_loss_on_a_fixed_batch():
     torch.manual_seed(3)
     m = IQL(mlp_cfg(hidden=32))
     batch = transition_batch(32, dtype=torch.float32)
-    tcfg = TrainConfig(lr=3e-3, warmup_steps=0, grad_clip=None, weight_decay=0.0)
-    opt, sched = make_optimizer(m, tcfg)
     first = {k: v.item() for k, v in m.losses(batch).items()}
-    for _ in range(100):  # update_step: the Polyak targets move too
-        update_step(m, batch, opt, sched, tcfg)
+    run_updates(m, batch, 100, lr=3e-3, weight_decay=0.0)  # update_step: the Polyak targets move too
     last = {k: v.item() for k, v in m.losses(batch).items()}
     # seeds 0-2 reach 0.02-0.08 of the first values
     assert last["v"] < 0.2 * first["v"] and last["q"] < 0.2 * first["q"]

@@ -4,11 +4,9 @@ import pytest
 import torch
 
 from cgm_lite.agents.rvs import TARGET_QUANTILE, RvSPolicy, average_rewards_to_go, target_omega
-from cgm_lite.config import TrainConfig
 from cgm_lite.data.dataset import OfflineDataset
 from cgm_lite.data.transitions import TransitionSampler
-from cgm_lite.experiments.train import make_optimizer, update_step
-from tests.toys import ACT, OBS, mlp_cfg, state_dicts_equal, toy_dataset, transition_batch
+from tests.toys import ACT, OBS, mlp_cfg, run_updates, state_dicts_equal, toy_dataset, transition_batch
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -97,12 +95,7 @@ def test_loss_by_hand_and_bad_input():
 def _run(seed, ds, steps=5):
     torch.manual_seed(seed)
     pol = RvSPolicy(mlp_cfg(), cond_scale=2.0)
-    sampler = TransitionSampler(ds, seed=seed, cond=average_rewards_to_go(ds))
-    tcfg = TrainConfig(lr=1e-3, warmup_steps=0, grad_clip=None)
-    opt, sched = make_optimizer(pol, tcfg)
-    for _ in range(steps):
-        update_step(pol, sampler.sample(16), opt, sched, tcfg)
-    return pol
+    return run_updates(pol, TransitionSampler(ds, seed=seed, cond=average_rewards_to_go(ds)), steps)
 
 
 def test_deterministic_under_a_seed():
@@ -115,9 +108,6 @@ def test_updates_lower_the_loss_on_a_fixed_batch():
     torch.manual_seed(3)
     pol = RvSPolicy(mlp_cfg(hidden=32))
     batch = transition_batch(16, dtype=torch.float32)
-    tcfg = TrainConfig(lr=3e-3, warmup_steps=0, grad_clip=None, weight_decay=0.0)
-    opt, sched = make_optimizer(pol, tcfg)
     first = pol.loss(batch).item()
-    for _ in range(60):
-        update_step(pol, batch, opt, sched, tcfg)
+    run_updates(pol, batch, 60, lr=3e-3, weight_decay=0.0)
     assert pol.loss(batch).item() < 0.3 * first

@@ -56,3 +56,16 @@ def linear(in_dim: int, weight, bias: float) -> torch.nn.Linear:
 def state_dicts_equal(a: torch.nn.Module, b: torch.nn.Module) -> bool:
     sa, sb = a.state_dict(), b.state_dict()
     return sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+
+
+def run_updates(model: torch.nn.Module, batches, steps: int, batch_size: int = 16, lr: float = 1e-3,
+                weight_decay: float = 1e-4) -> torch.nn.Module:
+    """``steps`` updates of ``model`` through the training loop's own update_step (AdamW, no clip), on
+    batches drawn from a sampler or, given a batch, on that fixed batch every time."""
+    from cgm_lite.config import TrainConfig
+    from cgm_lite.experiments.train import make_optimizer, update_step
+    tcfg = TrainConfig(lr=lr, warmup_steps=0, grad_clip=None, weight_decay=weight_decay)
+    opt, sched = make_optimizer(model, tcfg)
+    for _ in range(steps):
+        update_step(model, batches.sample(batch_size) if hasattr(batches, "sample") else batches, opt, sched, tcfg)
+    return model

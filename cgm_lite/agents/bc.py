@@ -8,16 +8,8 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from cgm_lite.config import MLPConfig
+from cgm_lite.config import MLPConfig, check_sized
 from cgm_lite.layers import mlp
-
-
-def check_mlp_sized(cfg: MLPConfig) -> None:
-    if not isinstance(cfg, MLPConfig):
-        raise ValueError(f"cfg must be an MLPConfig, got {type(cfg).__name__}")
-    if cfg.obs_dim < 1 or cfg.act_dim < 1:
-        raise ValueError(f"the config has obs_dim={cfg.obs_dim}, act_dim={cfg.act_dim}: give the data's "
-                         "sizes with cfg.sized(obs_dim, act_dim)")
 
 
 class BCPolicy(nn.Module):
@@ -25,7 +17,7 @@ class BCPolicy(nn.Module):
 
     def __init__(self, cfg: MLPConfig):
         super().__init__()
-        check_mlp_sized(cfg)
+        check_sized(cfg, MLPConfig)
         self.cfg = cfg
         self.net = mlp(cfg.obs_dim, cfg.hidden, cfg.n_layers, cfg.act_dim, cfg.dropout, tanh=True)
 

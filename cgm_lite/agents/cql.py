@@ -26,8 +26,7 @@ import torch
 import torch.nn as nn
 
 from cgm_lite.advantage.value import polyak_update
-from cgm_lite.agents.bc import check_mlp_sized
-from cgm_lite.config import CQLConfig, MLPConfig
+from cgm_lite.config import CQLConfig, MLPConfig, check_sized
 from cgm_lite.layers import mlp
 
 LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
@@ -76,7 +75,7 @@ class CQL(nn.Module):
 
     def __init__(self, cfg: MLPConfig, cql: CQLConfig = CQLConfig()):
         super().__init__()
-        check_mlp_sized(cfg)
+        check_sized(cfg, MLPConfig)
         self.cfg, self.cql = cfg, cql
         h, n, sa = cfg.hidden, cfg.n_layers, cfg.obs_dim + cfg.act_dim
         self.actor = TanhGaussianActor(cfg)

@@ -14,9 +14,9 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from cgm_lite.config import MDIConfig
+from cgm_lite.config import MDIConfig, check_sized
 from cgm_lite.layers import mlp
-from cgm_lite.mdi.cgm import action_loss, check_sized, window_positions
+from cgm_lite.mdi.cgm import action_loss, window_positions
 from cgm_lite.mdi.dual_attention import CausalSelfAttentionBlock
 from cgm_lite.mdi.windows import check_inputs
 
@@ -26,7 +26,7 @@ class DecisionTransformer(nn.Module):
 
     def __init__(self, cfg: MDIConfig):
         super().__init__()
-        check_sized(cfg)
+        check_sized(cfg, MDIConfig)
         self.cfg = cfg
         d = cfg.embed_dim
         self.embed_t = nn.Embedding(cfg.max_timestep, d)

@@ -22,8 +22,7 @@ import torch.nn as nn
 
 from cgm_lite.advantage.expectile import expectile_loss
 from cgm_lite.advantage.value import polyak_update
-from cgm_lite.agents.bc import check_mlp_sized
-from cgm_lite.config import IQLConfig, MLPConfig
+from cgm_lite.config import IQLConfig, MLPConfig, check_sized
 from cgm_lite.layers import mlp
 
 
@@ -32,7 +31,7 @@ class IQL(nn.Module):
 
     def __init__(self, cfg: MLPConfig, iql: IQLConfig = IQLConfig()):
         super().__init__()
-        check_mlp_sized(cfg)
+        check_sized(cfg, MLPConfig)
         self.cfg, self.iql = cfg, iql
         h, n = cfg.hidden, cfg.n_layers
         self.v = mlp(cfg.obs_dim, h, n, 1)

@@ -14,8 +14,7 @@ import torch
 import torch.nn as nn
 
 from cgm_lite.advantage.gae import returns_to_go
-from cgm_lite.agents.bc import check_mlp_sized
-from cgm_lite.config import MLPConfig
+from cgm_lite.config import MLPConfig, check_sized
 from cgm_lite.data.dataset import OfflineDataset
 from cgm_lite.layers import mlp
 
@@ -41,7 +40,7 @@ class RvSPolicy(nn.Module):
 
     def __init__(self, cfg: MLPConfig, cond_scale: float = 1.0):
         super().__init__()
-        check_mlp_sized(cfg)
+        check_sized(cfg, MLPConfig)
         self.cfg = cfg
         self.register_buffer("cond_scale", torch.tensor(float(cond_scale)))
         self.net = mlp(cfg.obs_dim + 1, cfg.hidden, cfg.n_layers, cfg.act_dim, cfg.dropout, tanh=True)

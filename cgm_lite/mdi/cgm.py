@@ -22,7 +22,7 @@ from cgm_lite.mdi.convformer import ConvFormerBlock, ConvModule
 from cgm_lite.mdi.decoder import AdvantageDecoder
 from cgm_lite.mdi.dual_attention import CausalSelfAttentionBlock, DualTransformerBlock, deinterleave, \
     interleave, sinusoidal_positions
-from cgm_lite.config import MDIConfig
+from cgm_lite.config import MDIConfig, check_sized
 from cgm_lite.mdi.windows import check_inputs
 
 
@@ -79,15 +79,6 @@ INTER = {  # Eq. 11-13 and its replacement, one block per layer
 }
 
 
-def check_sized(cfg: MDIConfig) -> None:
-    """A model needs the data's sizes: a preset's MDIConfig has obs_dim = act_dim = 0 until sized()."""
-    if not isinstance(cfg, MDIConfig):
-        raise ValueError(f"cfg must be an MDIConfig, got {type(cfg).__name__}")
-    if cfg.obs_dim < 1 or cfg.act_dim < 1:
-        raise ValueError(f"the config has obs_dim={cfg.obs_dim}, act_dim={cfg.act_dim}: give the data's "
-                         "sizes with cfg.sized(obs_dim, act_dim)")
-
-
 class CGM(nn.Module):
     """The MDI network. forward(states, actions, cond, mask, timesteps) -> predicted actions (B,K,act).
 
@@ -96,7 +87,7 @@ class CGM(nn.Module):
 
     def __init__(self, cfg: MDIConfig):
         super().__init__()
-        check_sized(cfg)
+        check_sized(cfg, MDIConfig)
         self.cfg = cfg
         d, n = cfg.embed_dim, cfg.n_layers
         intra, inter, head = VARIANTS[cfg.ablation]
