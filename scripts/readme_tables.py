@@ -49,16 +49,22 @@ def policy_table() -> str:
 
 
 def checkpoint_table() -> str:
-    rows = ["| algo | updates | final loss | normalised score (mean +- std, 10 episodes) | return | episode length |",
+    rows = ["| algo | updates | normalised score, last iteration (10 episodes) | episode length | learning curve: "
+            "min - max over its points (best at) | training CPU time |",
             "|---|---|---|---|---|---|"]
     for ds in sorted((ROOT / "data" / "checkpoints").iterdir()):
         for p in sorted(ds.glob("*/card.json")):  # one folder per shipped algo
             algo = p.parent.name
             c = json.loads(p.read_text())
-            e = c["evaluation"]
-            rows.append(f"| {algo} ({ds.name}) | {c['updates']:,} | {c['final_loss_mean_last_100']:.3f} | "
-                        f"{e['normalized_mean']:.1f} +- {e['normalized_std']:.1f} | {e['return_mean']:.0f} | "
-                        f"{e['length_mean']:.0f} |")
+            e, curve = c["evaluation"], c.get("learning_curve", [])
+            span = "—"
+            if curve:
+                lo, hi = min(q["normalized_mean"] for q in curve), max(curve, key=lambda q: q["normalized_mean"])
+                span = f"{lo:.1f} - {hi['normalized_mean']:.1f} ({hi['step']:,})"
+            cpu = c.get("training_cpu_seconds")
+            rows.append(f"| {algo} ({ds.name}) | {c['updates']:,} | {e['normalized_mean']:.1f} +- "
+                        f"{e['normalized_std']:.1f} | {e['length_mean']:.0f} | {span} | "
+                        f"{'—' if cpu is None else f'{cpu / 60:.1f} min'} |")
     return "\n".join(rows)
 
 

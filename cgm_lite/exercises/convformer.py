@@ -31,10 +31,23 @@ def check_receptive_field(fn) -> None:
     """Exercise 04: ``fn(window, n_blocks)`` -> steps seen by n stacked ConvFormer blocks.
 
     The current step counts as one of them."""
-    for window, n in [(2, 1), (3, 2), (6, 1), (4, 3), (6, 2)]:
-        expected = measured_receptive_field(window, n)
-        got = fn(window, n)
-        if got != expected:
-            raise AssertionError(f"for window {window} and {n} block(s) the blocks see {expected} steps, "
-                                 f"your function says {got}. Hint: each block holds TWO causal convolutions.")
+    cases = [(2, 1), (3, 2), (6, 1), (4, 3), (6, 2)]
+    got = {c: fn(*c) for c in cases}
+    wrong = [c for c in cases if got[c] != measured_receptive_field(*c)]
+    if wrong:
+        # the likely mistakes, each a formula; the one that explains every answer is named
+        mistakes = [(lambda L, n: 2 * n * (L - 1), "you left out the current step: it counts as one of the "
+                                                   "steps seen (the + 1)"),
+                    (lambda L, n: n * (L - 1) + 1, "each block holds TWO causal convolutions, and each adds "
+                                                   "window - 1 steps of past"),
+                    (lambda L, n: 2 * n * L + 1, "a causal convolution with L taps reaches L - 1 steps back "
+                                                 "(its last tap is the current step)"),
+                    (lambda L, n: 2 * n * L, "a causal convolution with L taps reaches L - 1 steps back "
+                                             "(its last tap is the current step)")]
+        hint = next((h for f, h in mistakes if all(got[c] == f(*c) for c in cases)),
+                    "stack the convolutions: each adds window - 1 steps of past, and a block holds two")
+        window, n = wrong[0]
+        raise AssertionError(f"for window {window} and {n} block(s) the blocks see "
+                             f"{measured_receptive_field(window, n)} steps, your function says {got[wrong[0]]}. "
+                             f"Hint: {hint}.")
     print("Correct: every causal convolution adds window - 1 steps of past, and each block has two.")

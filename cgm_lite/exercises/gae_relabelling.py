@@ -101,11 +101,32 @@ def stitching_lambda(toy: CrossingToy | None = None, sigma: float = 0.99, gamma:
     return lo
 
 
+def _crosses(sigma: float, gamma: float) -> bool:
+    """Whether the two labels cross between lambda = 0 and 1 for these settings (stitching_lambda exists)."""
+    try:
+        stitching_lambda(sigma=sigma, gamma=gamma)
+        return True
+    except ValueError:
+        return False
+
+
 def check_stitching_lambda(answer: float, sigma: float = 0.99, gamma: float = 0.99) -> None:
+    """Accepts lambda* to the 3 decimals the notebook rounds to; names the likely mistakes: a bisection
+    that never moved (an end of [0, 1]), values of sigma = 0.5 (the behaviour's value) instead of 0.99,
+    and gamma = 1."""
     expected = stitching_lambda(sigma=sigma, gamma=gamma)
     if not abs(answer - expected) <= 1e-3:
-        hint = ("compute the AE labels of 'S -> X' and 'S -> Y1' for a lambda, and bisect on lambda for "
-                "the point where they are equal")
+        near = lambda x: abs(answer - x) <= 1e-3  # noqa: E731
+        if near(0.0) or near(1.0):
+            hint = ("you returned an end of [0, 1]: move lo up while 'S -> X' still has the larger label, "
+                    "hi down otherwise, until hi - lo is small")
+        elif sigma != 0.5 and _crosses(0.5, gamma) and near(stitching_lambda(sigma=0.5, gamma=gamma)):
+            hint = f"that is the crossing for V with sigma = 0.5 (the behaviour's value); use sigma = {sigma}"
+        elif gamma != 1.0 and _crosses(sigma, 1.0) and near(stitching_lambda(sigma=sigma, gamma=1.0)):
+            hint = f"that is the crossing without discount (gamma = 1); use gamma = {gamma}"
+        else:
+            hint = ("compute the AE labels of 'S -> X' and 'S -> Y1' for a lambda, and bisect on lambda for "
+                    "the point where they are equal")
         raise AssertionError(f"not quite: you found {answer:.4f}; {hint}")
     print(f"Correct: lambda* = {expected:.4f}. Below it the advantage label stitches S -> X to the good "
           "ending of the other trajectory; above it the label leans on its own trajectory's future, "

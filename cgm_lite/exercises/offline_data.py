@@ -1,4 +1,9 @@
-"""Checker for the exercise of notebook 01 (recomputes the answer from the dataset itself)."""
+"""Checker for the exercise of notebook 01 (recomputes the answer from the dataset itself).
+
+It accepts the answer at the precision the notebook prints (4 decimals) and names the likely mistakes:
+dividing by transitions instead of episodes, forgetting that the dataset's last row ends an episode,
+and counting the falls (terminals) instead of the cuts (timeouts).
+"""
 from __future__ import annotations
 
 import numpy as np
@@ -14,8 +19,19 @@ def timeout_share(ds: OfflineDataset) -> float:
 
 def check_timeout_share(ds: OfflineDataset, answer: float) -> None:
     expected = timeout_share(ds)
-    if not np.isclose(answer, expected, atol=1e-9):
+    close = lambda x: abs(answer - x) <= 5e-5  # noqa: E731  (4 printed decimals)
+    if close(expected):
+        print(f"Correct: {100 * expected:.1f}% of the episodes in {ds.name} were cut, not ended by a fall.")
+        return
+    flagged = ds.terminals | ds.timeouts
+    if close(ds.timeouts.sum() / len(ds)):
+        hint = "you divided by the number of transitions: the share is over episodes (their ends)"
+    elif flagged.sum() and close(ds.timeouts[flagged].sum() / flagged.sum()) and not flagged[-1]:
+        hint = ("you left out the dataset's last row: it ends an episode too (ds.episode_ends counts it), "
+                "although it is neither a terminal nor a timeout")
+    elif close(ds.terminals[ds.episode_ends].sum() / ds.episode_ends.sum()):
+        hint = "that is the share of falls (terminals); the question asks for the cut episodes (timeouts)"
+    else:
         hint = ("count episode ends (terminal, timeout, or the dataset's last row) and, among them, the "
                 "timeouts; a terminal is not a timeout")
-        raise AssertionError(f"not quite: you found {answer:.4f}; {hint}")
-    print(f"Correct: {100 * expected:.1f}% of the episodes in {ds.name} were cut, not ended by a fall.")
+    raise AssertionError(f"not quite: you found {answer:.4f}; {hint}")
