@@ -6,7 +6,7 @@ The sub-packages, in pipeline order (an import only ever points to an earlier on
                   policies, D4RL scores, the observation normaliser
     advantage/    the advantage module (Eq. 2-7): expectile regression, V(s), GAE relabelling, c(s)
     mdi/          the MDI module (Eq. 8-16): windows, ConvFormer, dual attention, decoder, CGM, pre-training
-    agents/       the baselines (DT, BC) and the one registry of algorithms
+    agents/       the baselines (DT, ACT-style, BC, RvS-R, IQL, CQL) and the one registry of algorithms
     experiments/  training with exact resume, the test-time loop and evaluation, the whole pipeline
     view/         off-screen renders and videos, meshcat 3-D scenes, the lambda / sigma / sigma2 explorers
     exercises/    the checkers of the notebooks' exercises, one module per notebook

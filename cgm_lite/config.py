@@ -1,7 +1,7 @@
 """Every setting of the workbook in one page: one dataclass per stage, one preset name for all of them.
 
     from cgm_lite.config import preset
-    cfg = preset("lesson")                 # a RunConfig: .value .gae .predictor .model .train
+    cfg = preset("lesson")                 # a RunConfig: .value .gae .predictor .model .mlp .iql .cql .train
     fit = fit_value(dataset, cfg.value)    # each stage takes its config whole
 
 Each field is commented once, here, where it is defined; ``python -m cgm_lite train --help`` shows
@@ -20,7 +20,7 @@ This module imports no torch (reading or printing a config does not wait for it)
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 
 from cgm_lite.utils import check_arg
 
@@ -214,7 +214,8 @@ class CQLConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """The training loop of the sequence models: AdamW, linear warm-up, clipping (the paper's settings)."""
+    """The training loop (every algorithm): AdamW, linear warm-up, clipping; the defaults are the paper's
+    settings for CGM, and an algorithm's recipe (RECIPES) changes them for the MLP agents."""
     steps: int = 300_000                # updates (the paper: 300k or 500k)
     batch_size: int = 64                # windows per update
     lr: float = 1e-4                    # peak AdamW learning rate
@@ -241,9 +242,14 @@ class TrainConfig:
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))
 
 
+# the sections of a RunConfig (its fields after ``preset``), in pipeline order
+STAGES = ("value", "gae", "predictor", "model", "mlp", "iql", "cql", "train")
+
+
 @dataclass(frozen=True)
 class RunConfig:
-    """All stages of one run (``pipeline``): the advantage module, then the sequence model."""
+    """All settings of one run: the advantage module (value, gae, predictor), the sequence models (model),
+    the MLP agents (mlp, and iql / cql for their own), and the training loop every algorithm uses (train)."""
     preset: str = "paper"               # the preset this config started from (changes are recorded beside it)
     value: ValueConfig = field(default_factory=ValueConfig)
     gae: GAEConfig = field(default_factory=GAEConfig)
@@ -259,10 +265,14 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "RunConfig":
-        """The inverse of :meth:`to_dict` (what a checkpoint stores)."""
-        hints = {"value": ValueConfig, "gae": GAEConfig, "predictor": PredictorConfig, "model": MDIConfig,
-                 "mlp": MLPConfig, "iql": IQLConfig, "cql": CQLConfig, "train": TrainConfig}
-        return cls(preset=d.get("preset", "paper"), **{k: hints[k](**d[k]) for k in STAGES if k in d})
+        """The inverse of :meth:`to_dict` (what a checkpoint stores); a field this version does not know
+        raises ValueError (a checkpoint of another version)."""
+        types = {f.name: f.default_factory for f in fields(cls) if f.name in STAGES}
+        try:
+            return cls(**{k: v for k, v in d.items() if k not in STAGES},
+                       **{k: types[k](**d[k]) for k in STAGES if k in d})
+        except TypeError as e:
+            raise ValueError(f"these settings do not fit this version of cgm_lite ({e})") from None
 
     def override(self, changes: dict[str, dict]) -> "RunConfig":
         """A copy with ``{"train": {"steps": 100}, ...}`` applied (unknown names raise ValueError)."""
@@ -277,7 +287,6 @@ class RunConfig:
         return replace(self, **parts)
 
 
-STAGES = ("value", "gae", "predictor", "model", "mlp", "iql", "cql", "train")
 
 PRESETS: dict[str, RunConfig] = {
     # the published settings (every default above)
@@ -303,12 +312,15 @@ MLP_TRAIN = {"batch_size": 256, "lr": 3e-4, "warmup_steps": 0, "weight_decay": 0
 # flags a user gives come last). Sizes stay the preset's at "lesson", so that algorithms compare at one
 # scale; at "paper" they are the published ones.
 RECIPES: dict[str, dict[str, dict[str, dict]]] = {
-    # Decision Transformer (Chen et al. 2021), MuJoCo: 3 layers, 1 head, 128 wide; the paper's optimiser
-    "dt": {"paper": {"model": {"n_layers": 3, "n_heads": 1}}},
+    # CGM, its No-AE ablation and the ACT-style actor train with the preset as it is
+    "cgm": {}, "cgm-noae": {}, "act": {},
+    # Decision Transformer (Chen et al. 2021), MuJoCo: 3 layers, 1 head, 128 wide, 100k updates
+    "dt": {"paper": {"model": {"n_layers": 3, "n_heads": 1}, "train": {"steps": 100_000}}},
     "bc": {"lesson": {"train": MLP_TRAIN}, "paper": {"train": MLP_TRAIN | {"steps": 1_000_000}}},
     # RvS-R (Emmons et al. 2022): 2 x 1024, lr 1e-3, batches of 16384 at full size
     "rvs": {"lesson": {"train": MLP_TRAIN},
-            "paper": {"mlp": {"hidden": 1024}, "train": MLP_TRAIN | {"lr": 1e-3, "batch_size": 16384}}},
+            "paper": {"mlp": {"hidden": 1024}, "train": MLP_TRAIN | {"lr": 1e-3, "batch_size": 16384,
+                                                                     "steps": 1_000_000}}},
     "iql": {"lesson": {"train": MLP_TRAIN}, "paper": {"train": MLP_TRAIN | {"steps": 1_000_000}}},
     "cql": {"lesson": {"train": MLP_TRAIN}, "paper": {"train": MLP_TRAIN | {"steps": 1_000_000}}},
 }
@@ -324,8 +336,13 @@ def check_sized(cfg, kind: type) -> None:
                          "sizes with cfg.sized(obs_dim, act_dim)")
 
 
+DEFAULT_PRESET = "lesson"  # what train / pipeline use unless told otherwise
+
+
 def preset(name: str, algo: str | None = None) -> RunConfig:
     """The RunConfig of a named preset ("lesson" or "paper"), with ``algo``'s recipe applied if given."""
     check_arg("preset", name, choices=tuple(PRESETS))
-    cfg = PRESETS[name]
-    return cfg.override(RECIPES.get(algo, {}).get(name, {})) if algo else cfg
+    if algo is None:
+        return PRESETS[name]
+    check_arg("algo", algo, choices=tuple(RECIPES))
+    return PRESETS[name].override(RECIPES[algo].get(name, {}))

@@ -1,4 +1,5 @@
-"""The one MLP builder, shared by V(s) and c(s), the decoder of Eq. 15, BC and the pre-training heads."""
+"""The one MLP builder, shared by V(s) and c(s), the decoder of Eq. 15, the pre-training heads, DT's
+read-out, and the MLP agents (BC, RvS, IQL, CQL)."""
 from __future__ import annotations
 
 from torch import nn

@@ -3,8 +3,10 @@
 # then evaluate each one and write its card.
 #   scripts/train_checkpoints.sh [dataset] [algo ...]        (resumable: re-run after an interruption)
 # Writes data/checkpoints/<dataset>/<algo>/{checkpoint.pt,evaluation.json,card.json}. The training length
-# of each algo is STEPS_<algo> below (or STEPS=N for all); the curve is evaluated every EVAL_EVERY updates.
+# of each algo is its entry in STEPS_OF below (STEPS=N sets it for all); the curve is evaluated every
+# EVAL_EVERY updates. A longer STEPS later continues a finished run (the same weights as one long run).
 set -euo pipefail
+export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}  # one torch thread (what the cards say)
 cd "$(dirname "$0")/.."
 PY=${PY:-.venv/bin/python}
 DATASET=${1:-hopper-medium-replay}
@@ -36,7 +38,8 @@ ev = json.loads((out / "evaluation.json").read_text())
 state = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=True)
 card = {"algo": ev["algo"], "dataset": ev["dataset"], "dataset_fingerprint": ev["dataset_fingerprint"],
         "preset": ev["preset"], "updates": state["step"], "seed": state["seed"],
-        "run_config": state["extra"]["run_config"], "final_loss_mean_last_100": sum(state["losses"][-100:]) / 100,
+        "run_config": state["extra"]["run_config"],
+        "final_loss_mean_last_100": sum(state["losses"][-100:]) / max(1, len(state["losses"][-100:])),
         "training_command": cmd, "training_seconds": round(state["clock"]["seconds"], 1),
         "training_cpu_seconds": round(state["clock"]["cpu_seconds"], 1),
         "learning_curve": state["curve"],
@@ -44,7 +47,8 @@ card = {"algo": ev["algo"], "dataset": ev["dataset"], "dataset_fingerprint": ev[
         "evaluation": {k: ev[k] for k in ("episodes", "seed", "return_mean", "return_std", "normalized_mean",
                                           "normalized_std", "length_mean")},
         "score_reported": "last iteration (no checkpoint selection)",
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU only, 1 torch thread, the other core busy",
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU only, {torch.get_num_threads()} torch "
+                   "thread(s); the other core busy with other training",
         "torch": torch.__version__, "cgm_lite": cgm_lite.__version__}
 atomic_write_json(out / "card.json", card)
 print("card:", out / "card.json", card["evaluation"])

@@ -237,8 +237,9 @@ def test_help_and_light_commands_do_not_import_torch():
 def test_train_command_uses_the_algorithms_recipe_and_prints_the_curve(monkeypatch, capsys, tmp_path):
     seen = {}
 
-    def fake_train_agent(ds, algo, cfg, seed, out_dir, eval_every):
-        seen.update(algo=algo, cfg=cfg, seed=seed, out_dir=out_dir, eval_every=eval_every, ds=ds)
+    def fake_train_agent(ds, algo, cfg, seed, out_dir, eval_every, eval_episodes):
+        seen.update(algo=algo, cfg=cfg, seed=seed, out_dir=out_dir, eval_every=eval_every, ds=ds,
+                    eval_episodes=eval_episodes)
         curve = [{"step": 5, "normalized_mean": 12.34, "normalized_std": 1.5, "cpu_seconds": 30.0},
                  {"step": 10, "normalized_mean": 20.0, "normalized_std": 2.0, "cpu_seconds": 60.0}]
         return TrainResult(10, [0.1] * 10, 1.0, tmp_path / "checkpoint.pt", curve)
@@ -253,7 +254,7 @@ def test_train_command_uses_the_algorithms_recipe_and_prints_the_curve(monkeypat
     # the lesson preset with IQL's recipe, then the user's flags
     assert cfg.train.lr == 3e-4 and cfg.train.grad_clip is None and cfg.train.warmup_steps == 0
     assert cfg.train.batch_size == 32 and cfg.train.steps == 10
-    assert (seen["algo"], seen["seed"], seen["eval_every"]) == ("iql", 3, 5)
+    assert (seen["algo"], seen["seed"], seen["eval_every"], seen["eval_episodes"]) == ("iql", 3, 5, 10)
     out = capsys.readouterr().out
     lines = [ln for ln in out.splitlines() if ln.strip().startswith("update")]
     assert lines == ["  update       5: normalised   12.3 +-   1.5  (0.5 CPU-min)",

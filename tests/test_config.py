@@ -3,6 +3,8 @@ from_dict, validation, MDIConfig.sized and MLPConfig.sized."""
 import dataclasses
 import json
 
+from dataclasses import replace
+
 import pytest
 
 from cgm_lite import config as C
@@ -170,19 +172,36 @@ def test_rvs_recipe_at_paper():
 def test_dt_recipe():
     paper, lesson = preset("paper", "dt"), preset("lesson", "dt")
     assert (paper.model.n_layers, paper.model.n_heads, paper.model.embed_dim) == (3, 1, 128)
-    assert paper.train == preset("paper").train  # the paper's optimiser
+    assert paper.train == replace(preset("paper").train, steps=100_000)  # the paper's optimiser, DT's 100k
     assert lesson == preset("lesson")  # at lesson: the preset's size (algorithms compare at one scale)
     assert (lesson.model.embed_dim, lesson.model.n_layers, lesson.model.n_heads) == (64, 1, 2)
 
 
-@pytest.mark.parametrize("algo", [None, "cgm", "cgm-noae", "act", "ppo"])
+@pytest.mark.parametrize("algo", [None, "cgm", "cgm-noae", "act"])
 def test_algorithms_without_a_recipe_get_the_preset(algo):
     for name in ("lesson", "paper"):
         assert preset(name, algo) == preset(name)
 
 
+def test_an_unknown_algorithm_is_refused_by_preset():
+    with pytest.raises(ValueError, match="algo must be one of 'cgm', .*'cql', got 'ppo'"):
+        preset("lesson", "ppo")
+
+
+def test_the_recipes_name_every_registered_algorithm():
+    from cgm_lite.agents.registry import ALGOS
+    assert set(RECIPES) == set(ALGOS)
+
+
+def test_from_dict_refuses_a_field_of_another_version():
+    d = preset("lesson").to_dict()
+    d["train"]["momentum"] = 0.9
+    with pytest.raises(ValueError, match="do not fit this version of cgm_lite"):
+        RunConfig.from_dict(d)
+
+
 def test_recipes_are_valid_overrides():
-    assert set(RECIPES) == {"dt", "bc", "rvs", "iql", "cql"}
+    assert {a for a, r in RECIPES.items() if r} == {"dt", "bc", "rvs", "iql", "cql"}
     assert MLP_TRAIN == {"batch_size": 256, "lr": 3e-4, "warmup_steps": 0, "weight_decay": 0.0,
                          "grad_clip": None}
     for algo, by_preset in RECIPES.items():

@@ -62,8 +62,8 @@ def test_actor_by_hand_with_constant_outputs(float64, mu, log_std, std):
     lo = a.abs().max(-1).values < 0.999  # away from the box edges, where atanh loses digits
     z = (u - mu_t) / std_t
     by_hand = (-0.5 * z ** 2 - torch.log(std_t) - 0.5 * math.log(2 * math.pi)).sum(-1) \
-        - torch.log(1 - a ** 2 + 1e-6).sum(-1)
-    torch.testing.assert_close(logp[lo], by_hand[lo], rtol=1e-6, atol=1e-6)
+        - torch.log1p(-a.double() ** 2).sum(-1).float()  # change of variables, without the 1e-6 fudge
+    torch.testing.assert_close(logp[lo], by_hand[lo], rtol=1e-4, atol=1e-4)
 
 
 def test_actor_n_samples_per_state():

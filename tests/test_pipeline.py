@@ -205,3 +205,30 @@ def test_train_agent_resumes_weights_and_curve_exactly(tmp_path):
     assert scores(rest) == scores(full) and [p["step"] for p in full.curve] == [3, 6]
     assert full.curve[0]["return_mean"] != full.curve[1]["return_mean"]  # the two points tell steps apart
     assert b["curve"] == rest.curve
+
+
+def test_dataset_fingerprint_is_the_recipe_or_a_hash_of_the_arrays():
+    from cgm_lite.experiments.pipeline import dataset_fingerprint
+    from tests.toys import toy_dataset
+    ds = toy_dataset(50)
+    ds.meta = {}
+    a = dataset_fingerprint(ds)
+    assert len(a) == 12 and a == dataset_fingerprint(toy_dataset(50))  # same arrays, same hash
+    other = toy_dataset(50)
+    other.rewards[0] += 1.0
+    other.meta = {}
+    assert dataset_fingerprint(other) != a
+    ds.meta["fingerprint"] = "recipe-abc"
+    assert dataset_fingerprint(ds) == "recipe-abc"  # a regenerated dataset's recipe wins
+
+
+def test_resume_refuses_another_dataset(tmp_path):
+    import pytest as _pytest
+    from cgm_lite.config import preset
+    from cgm_lite.experiments.pipeline import train_agent
+    from tests.toys import toy_dataset
+    cfg = preset("lesson", "bc").override({"train": {"steps": 4, "checkpoint_every": 2}})
+    train_agent(toy_dataset(200), "bc", cfg, out_dir=tmp_path, progress=False)
+    other = toy_dataset(200, seed=1)
+    with _pytest.raises(ValueError, match="dataset_fingerprint"):
+        train_agent(other, "bc", cfg.override({"train": {"steps": 8}}), out_dir=tmp_path, progress=False)

@@ -23,29 +23,33 @@ def three_episodes() -> OfflineDataset:
 
 
 def test_average_rewards_to_go_by_hand():
-    omega = average_rewards_to_go(three_episodes())
-    # (reward still to come in the episode) / (steps left, t included)
-    want = [(1 + 2 + 3) / 3, (2 + 3) / 2, 3 / 1, (4 + 5) / 2, 5 / 1, (6 + 0) / 2, 0 / 1]
+    omega = average_rewards_to_go(three_episodes(), horizon=4)
+    # (reward still to come in the episode) / (horizon - step within the episode)
+    want = [(1 + 2 + 3) / 4, (2 + 3) / 3, 3 / 2, (4 + 5) / 4, 5 / 3, (6 + 0) / 4, 0 / 3]
     assert omega.dtype == np.float32 and omega.shape == (7,)
     np.testing.assert_allclose(omega, want, rtol=1e-6)
+    # the MuJoCo horizon by default; a step at or past the horizon divides by 1
+    np.testing.assert_allclose(average_rewards_to_go(three_episodes())[0], 6 / 1000, rtol=1e-6)
+    np.testing.assert_allclose(average_rewards_to_go(three_episodes(), horizon=2)[2], 3 / 1, rtol=1e-6)
 
 
 def test_average_rewards_to_go_one_long_episode():
-    """One episode of constant reward c: omega is c at every step (unlike a return-to-go)."""
+    """An episode of constant reward c as long as the horizon: omega is c at every step (unlike a
+    return-to-go)."""
     n = 10
     ds = OfflineDataset(np.zeros((n, 1)), np.zeros((n, 1)), np.full(n, 2.5), np.zeros((n, 1)),
                         np.zeros(n, bool), np.zeros(n, bool))
-    np.testing.assert_allclose(average_rewards_to_go(ds), np.full(n, 2.5), rtol=1e-6)
+    np.testing.assert_allclose(average_rewards_to_go(ds, horizon=n), np.full(n, 2.5), rtol=1e-6)
 
 
 def test_target_omega_is_a_quantile_of_the_episode_starts():
     ds = three_episodes()
-    starts = np.array([2.0, 4.5, 3.0])  # omega at steps 0, 3, 5
-    assert target_omega(ds, 0.5) == pytest.approx(3.0)
-    assert target_omega(ds, 0.0) == pytest.approx(2.0) and target_omega(ds, 1.0) == pytest.approx(4.5)
-    # numpy's linear interpolation: sorted (2, 3, 4.5), position 0.9 * 2 = 1.8 -> 3 + 0.8 * 1.5
+    starts = np.array([6 / 4, 9 / 4, 6 / 4])  # omega at steps 0, 3, 5 with horizon 4
+    assert target_omega(ds, 0.5, horizon=4) == pytest.approx(1.5)
+    assert target_omega(ds, 1.0, horizon=4) == pytest.approx(2.25)
+    # numpy's linear interpolation: sorted (1.5, 1.5, 2.25), position 0.9 * 2 = 1.8 -> 1.5 + 0.8 * 0.75
     assert TARGET_QUANTILE == 0.9
-    assert target_omega(ds) == pytest.approx(3.0 + 0.8 * 1.5) == pytest.approx(np.quantile(starts, 0.9))
+    assert target_omega(ds, horizon=4) == pytest.approx(1.5 + 0.8 * 0.75) == pytest.approx(np.quantile(starts, 0.9))
 
 
 def test_policy_shapes_and_cond_scale():

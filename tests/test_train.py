@@ -228,15 +228,18 @@ def test_make_optimizer_honours_the_groups():
     assert len(opt.param_groups) == 1 and opt.param_groups[0]["lr"] == pytest.approx(1e-3)
 
 
-def test_iql_update_ignores_bf16_autocast():
-    """IQL computes its losses in fp32 even when the loop asks for bf16 (BC, for contrast, does not)."""
+def test_mlp_agents_ignore_bf16_autocast():
+    """The MLP agents compute their losses in fp32 even when the loop asks for bf16; a bare MLP under
+    autocast, for contrast, does not."""
     torch.manual_seed(0)
-    iql, bc = IQL(mlp_cfg()), BCPolicy(mlp_cfg())
     b = transition_batch(16, dtype=torch.float32)
+    for model in (IQL(mlp_cfg()), BCPolicy(mlp_cfg())):
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            lo = model.loss(b)
+        assert lo.item() == model.loss(b).item()
+    bare = BCPolicy(mlp_cfg()).net
     with torch.autocast("cpu", dtype=torch.bfloat16):
-        lo_iql, lo_bc = iql.loss(b), bc.loss(b)
-    assert lo_iql.item() == iql.loss(b).item()
-    assert lo_bc.item() != bc.loss(b).item()
+        assert bare(b.states).dtype == torch.bfloat16
 
 
 # ----------------------------------------------------------------------------- learning curves
@@ -292,6 +295,27 @@ def test_exact_resume_of_an_mlp_agent_and_its_curve(tmp_path):
     # the training clock goes on across the interruption
     assert rest.curve[1]["cpu_seconds"] >= rest.curve[0]["cpu_seconds"]
     assert stored["clock"]["cpu_seconds"] >= rest.curve[-1]["cpu_seconds"] - 0.005  # the curve rounds to 0.01
+
+
+def test_an_interruption_during_an_evaluation_does_not_lose_its_point(tmp_path):
+    m1, s1 = iql_setup()
+    full = train(m1, s1, MLP_CFG, progress=False, evaluate=weights_score, eval_every=3)
+    calls = []
+
+    def interrupted(model, step):  # Ctrl-C while the second point (step 6) is evaluated
+        calls.append(step)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return weights_score(model, step)
+
+    m2, s2 = iql_setup()
+    with pytest.raises(KeyboardInterrupt):
+        train(m2, s2, MLP_CFG, out_dir=tmp_path, progress=False, evaluate=interrupted, eval_every=3)
+    assert [p["step"] for p in load_checkpoint(tmp_path / "checkpoint.pt")["curve"]] == [3]
+    m3, s3 = iql_setup()
+    rest = train(m3, s3, MLP_CFG, out_dir=tmp_path, progress=False, evaluate=weights_score, eval_every=3)
+    strip = lambda r: [(p["step"], p["normalized_mean"]) for p in r.curve]  # noqa: E731
+    assert strip(rest) == strip(full)  # the point at step 6 was evaluated on resume
 
 
 def test_the_clock_leaves_out_the_evaluations():

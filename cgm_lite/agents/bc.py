@@ -32,4 +32,5 @@ class BCPolicy(nn.Module):
 
     def loss(self, batch) -> torch.Tensor:
         """Mean squared error to the dataset's actions, averaged over action dimensions and the batch."""
-        return (self(batch.states) - batch.actions).pow(2).mean()
+        with torch.autocast("cpu", enabled=False):  # the MLP agents train in fp32 (README, Table 4)
+            return (self(batch.states) - batch.actions).pow(2).mean()

@@ -24,6 +24,7 @@ import math
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
 from cgm_lite.advantage.value import polyak_update
 from cgm_lite.config import CQLConfig, MLPConfig, check_sized
@@ -63,7 +64,8 @@ class TanhGaussianActor(nn.Module):
         u = mu + std * torch.randn_like(mu)
         a = torch.tanh(u)
         logp = torch.distributions.Normal(mu, std).log_prob(u).sum(-1)
-        logp = logp - torch.log1p(-a.pow(2) + 1e-6).sum(-1)
+        # the tanh correction log(1 - tanh(u)^2) = 2 (log 2 - u - softplus(-2u)), stable when saturated
+        logp = logp - (2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))).sum(-1)
         return a, logp
 
     def deterministic(self, states: torch.Tensor) -> torch.Tensor:
@@ -99,33 +101,49 @@ class CQL(nn.Module):
     def act(self, states: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
         return self.actor.deterministic(states)
 
-    def losses(self, batch) -> dict[str, torch.Tensor]:
-        c, s, a = self.cql, batch.states, batch.actions
-        # the actor and the entropy temperature (the critics frozen, the temperature detached in L_pi)
+    def actor_losses(self, s: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """L_pi (the critics frozen, the temperature detached) and L_alpha_sac (on detached log-probs)."""
         new_a, logp = self.actor(s)
         loss_alpha = -(self.log_alpha * (logp.detach() + self.target_entropy)).mean()
         with frozen(self.q1, self.q2):
             q_new = torch.minimum(self._q(self.q1, s, new_a), self._q(self.q2, s, new_a))
-        loss_pi = (self.log_alpha.exp().detach() * logp - q_new).mean()
-        # the TD target
-        with torch.no_grad():
-            next_a, _ = self.actor(batch.next_states)
-            q_next = torch.minimum(self._q(self.q1_target, batch.next_states, next_a),
-                                   self._q(self.q2_target, batch.next_states, next_a))
-            y = batch.rewards + c.gamma * (1.0 - batch.terminals) * q_next
-            # actions for the conservative penalty, with their (importance) log-densities
-            rand = torch.empty(len(s), c.n_actions, self.cfg.act_dim).uniform_(-1.0, 1.0)
-            cur, cur_logp = self.actor(s, c.n_actions)
-            nxt, nxt_logp = self.actor(batch.next_states, c.n_actions)
-            rand_logp = self.cfg.act_dim * math.log(0.5)  # density of the uniform on [-1, 1]^A
+        return (self.log_alpha.exp().detach() * logp - q_new).mean(), loss_alpha
+
+    @torch.no_grad()
+    def td_target(self, batch) -> torch.Tensor:
+        """y = r + gamma (1 - terminal) min_i Q_i_target(s', a'), a' ~ pi(s') (no entropy in the backup)."""
+        next_a, _ = self.actor(batch.next_states)
+        q_next = torch.minimum(self._q(self.q1_target, batch.next_states, next_a),
+                               self._q(self.q2_target, batch.next_states, next_a))
+        return batch.rewards + self.cql.gamma * (1.0 - batch.terminals) * q_next
+
+    @torch.no_grad()
+    def penalty_actions(self, batch) -> list[tuple[torch.Tensor, torch.Tensor | float]]:
+        """The actions of the log-sum-exp and their log-densities: ``n_actions`` each from the uniform on
+        [-1, 1]^A, pi(.|s) and pi(.|s') (importance sampling)."""
+        c, s = self.cql, batch.states
+        rand = s.new_empty(len(s), c.n_actions, self.cfg.act_dim).uniform_(-1.0, 1.0)
+        cur, cur_logp = self.actor(s, c.n_actions)
+        nxt, nxt_logp = self.actor(batch.next_states, c.n_actions)
+        return [(rand, self.cfg.act_dim * math.log(0.5)), (nxt, nxt_logp), (cur, cur_logp)]
+
+    def conservative_gap(self, q: nn.Module, s, a, samples) -> torch.Tensor:
+        """CQL(H)'s penalty for one critic: E[ T log sum_a' exp(Q(s, a') / T) - Q(s, a) ], the sum over
+        a' estimated by importance sampling (each sampled Q minus its action's log-density)."""
+        c = self.cql
+        cat = torch.cat([self._q(q, s, acts) - logp for acts, logp in samples], dim=1)
+        return (c.temperature * torch.logsumexp(cat / c.temperature, dim=1) - self._q(q, s, a)).mean()
+
+    def losses(self, batch) -> dict[str, torch.Tensor]:
+        """L_Q (TD error + alpha x the conservative gap, both critics), L_pi, L_alpha_sac."""
+        s, a = batch.states, batch.actions
+        loss_pi, loss_alpha = self.actor_losses(s)
+        y = self.td_target(batch)
+        samples = self.penalty_actions(batch)
         loss_q, gaps = 0.0, []
         for q in (self.q1, self.q2):
-            pred = self._q(q, s, a)
-            td = (pred - y).pow(2).mean()
-            cat = torch.cat([self._q(q, s, rand) - rand_logp, self._q(q, s, nxt) - nxt_logp,
-                             self._q(q, s, cur) - cur_logp], dim=1)
-            gap = (c.temperature * torch.logsumexp(cat / c.temperature, dim=1) - pred).mean()
-            loss_q = loss_q + td + c.alpha * gap
+            gap = self.conservative_gap(q, s, a, samples)
+            loss_q = loss_q + (self._q(q, s, a) - y).pow(2).mean() + self.cql.alpha * gap
             gaps.append(gap.detach())
         return {"q": loss_q, "policy": loss_pi, "alpha": loss_alpha, "cql_gap": sum(gaps) / 2,
                 "entropy_temperature": self.log_alpha.exp().detach()}

@@ -6,7 +6,7 @@ embedding, then LayerNorm; a_t is read off the s_t token, which sees R_<=t, s_<=
 With ``MDIConfig.conditioning = "advantage"`` the R tokens carry advantages instead of returns-to-go:
 that is the GPT actor of ACT (Gao et al. AAAI 2024). Only the meaning of the scalar changes.
 
-Every agent model shares one interface: ``forward(states, actions, cond, mask, timesteps)`` -> (B, K,
+The sequence models (CGM, DT) share one interface: ``forward(states, actions, cond, mask, timesteps)`` -> (B, K,
 act_dim) and ``loss(batch)`` (Eq. 16 over the real tokens).
 """
 from __future__ import annotations

@@ -11,7 +11,9 @@ IQL extracts a policy by advantage-weighted regression:
 All three are computed from the same batch and the same (pre-update) networks and summed; the stop-
 gradients make each term train only its own network, so one Adam step on the sum is three separate Adam
 steps (equal learning rates, as in the published settings). The policy is deterministic (CORL's MuJoCo
-configs: ``iql_deterministic``), tanh-squashed into MuJoCo's action box.
+configs: ``iql_deterministic``), tanh-squashed into MuJoCo's action box. One simplification: the IQL
+paper and CORL decay the actor's learning rate with a cosine schedule over the run; here every network
+keeps the constant rate of the training loop (the loop has one schedule, a linear warm-up).
 """
 from __future__ import annotations
 
@@ -52,20 +54,33 @@ class IQL(nn.Module):
     def act(self, states: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
         return self.policy(states)
 
-    def losses(self, batch) -> dict[str, torch.Tensor]:
-        """The three terms (each trains one network) and the advantage weights' mean."""
-        c = self.iql
+    def value_loss(self, batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """L_V = E[L_tau(Q_target(s, a) - V(s))] (the expectile loss of the paper's Eq. 4). Also returns the
+        advantage Q_target - V (without gradient) that weighs the policy."""
         with torch.no_grad():
             q_t = torch.minimum(*self.q(batch.states, batch.actions, target=True))
-            next_v = self.value(batch.next_states)
-            y = batch.rewards + c.gamma * (1.0 - batch.terminals) * next_v
-        v = self.value(batch.states)
-        adv = q_t - v
-        loss_v = expectile_loss(adv, c.expectile).mean()
+        adv = q_t - self.value(batch.states)
+        return expectile_loss(adv, self.iql.expectile).mean(), adv.detach()
+
+    def q_loss(self, batch) -> torch.Tensor:
+        """L_Q = sum_i E[(r + gamma (1 - terminal) V(s') - Q_i(s, a))^2] / 2 (no max over actions: V(s')
+        is the expectile, which is what keeps IQL in the data's support)."""
+        with torch.no_grad():
+            y = batch.rewards + self.iql.gamma * (1.0 - batch.terminals) * self.value(batch.next_states)
         q1, q2 = self.q(batch.states, batch.actions)
-        loss_q = 0.5 * ((q1 - y).pow(2).mean() + (q2 - y).pow(2).mean())
-        weights = torch.exp(c.beta * adv.detach()).clamp(max=c.max_weight)
-        loss_pi = (weights * (self.policy(batch.states) - batch.actions).pow(2).sum(-1)).mean()
+        return 0.5 * ((q1 - y).pow(2).mean() + (q2 - y).pow(2).mean())
+
+    def policy_loss(self, batch, adv: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """L_pi = E[exp(beta A) ||pi(s) - a||^2], weights clipped at max_weight (advantage-weighted
+        regression, deterministic policy). Returns the loss and the weights."""
+        weights = torch.exp(self.iql.beta * adv).clamp(max=self.iql.max_weight)
+        return (weights * (self.policy(batch.states) - batch.actions).pow(2).sum(-1)).mean(), weights
+
+    def losses(self, batch) -> dict[str, torch.Tensor]:
+        """The three terms (each trains one network) and the advantage weights' mean."""
+        loss_v, adv = self.value_loss(batch)
+        loss_q = self.q_loss(batch)
+        loss_pi, weights = self.policy_loss(batch, adv)
         return {"v": loss_v, "q": loss_q, "policy": loss_pi, "weight_mean": weights.mean()}
 
     def loss(self, batch) -> torch.Tensor:

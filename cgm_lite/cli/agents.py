@@ -13,45 +13,52 @@ from pathlib import Path
 
 from cgm_lite.agents.registry import ALGOS
 from cgm_lite.cli.flags import add_config_flags, config_changes
-from cgm_lite.config import PRESETS, preset
+from cgm_lite.config import DEFAULT_PRESET, PRESETS, preset
 from cgm_lite.data import load_dataset
-from cgm_lite.experiments.pipeline import load_agent, train_agent
+from cgm_lite.experiments.pipeline import EVAL_EPISODES, EVAL_SEED, load_agent, train_agent
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.utils import atomic_write_json
 
 ALIASES = {"--steps": "train.steps", "--lam": "gae.lam", "--bf16": "train.bf16"}
 
 
-def add_arguments(command: str, p) -> None:
-    """The arguments of ``train``, ``evaluate`` or ``pipeline`` on their subparser ``p``."""
-    def add_run_args(p, algo_default=None):
-        p.add_argument("--dataset", required=True, help="e.g. hopper-medium-replay (see `datasets list`)")
-        p.add_argument("--algo", default=algo_default, required=algo_default is None, choices=list(ALGOS),
-                       help="; ".join(f"{k}: {v.description}" for k, v in ALGOS.items()))
-        p.add_argument("--size", type=int, default=None, help="dataset transitions (default: the level's)")
-        p.add_argument("--preset", default="lesson", choices=sorted(PRESETS),
-                       help="lesson (minutes) or paper (days here): the starting values of every setting")
-        p.add_argument("--seed", type=int, default=0, help="seeds the fits, the model and the batches")
-        p.add_argument("--out", type=Path, default=None,
-                       help="run folder (default runs/<dataset>-<algo>-<preset>-seed<seed>)")
-        p.add_argument("--eval-every", type=int, default=0,
-                       help="evaluate every N updates (10 episodes) for a learning curve in the checkpoint")
-        add_config_flags(p, ALIASES)
+def add_run_args(p, algo_default: str | None = None) -> None:
+    """The arguments of a training run (``train`` and ``pipeline``), every setting of the config included."""
+    p.add_argument("--dataset", required=True, help="e.g. hopper-medium-replay (see `datasets list`)")
+    p.add_argument("--algo", default=algo_default, required=algo_default is None, choices=list(ALGOS),
+                   help="; ".join(f"{k}: {v.description}" for k, v in ALGOS.items()))
+    p.add_argument("--size", type=int, default=None, help="dataset transitions (default: the level's)")
+    p.add_argument("--preset", default=DEFAULT_PRESET, choices=sorted(PRESETS),
+                   help="lesson (minutes) or paper (days here): the starting values of every setting")
+    p.add_argument("--seed", type=int, default=0, help="seeds the fits, the model and the batches")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run folder (default runs/<dataset>[-<size>]-<algo>-<preset>-seed<seed>)")
+    p.add_argument("--eval-every", type=int, default=0,
+                   help="evaluate every N updates for a learning curve in the checkpoint (0: none)")
+    p.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="episodes of each evaluation")
+    add_config_flags(p, ALIASES)
 
+
+def add_arguments(command: str, parser) -> None:
+    """The arguments of ``train``, ``evaluate`` or ``pipeline`` on their subparser."""
     if command == "train":
-        add_run_args(p)
-        p.set_defaults(func=lambda a: _train(a) and 0)
+        add_run_args(parser)
+        parser.set_defaults(func=_train_command)
     elif command == "evaluate":
-        p.add_argument("--checkpoint", type=Path, required=True)
-        p.add_argument("--episodes", type=int, default=10)
-        p.add_argument("--seed", type=int, default=100)
-        p.add_argument("--sequential", action="store_true", help="one episode at a time (slower)")
-        p.add_argument("--json", type=Path, default=None, help="also write the result here")
-        p.set_defaults(func=_evaluate)
+        parser.add_argument("--checkpoint", type=Path, required=True)
+        parser.add_argument("--episodes", type=int, default=EVAL_EPISODES)
+        parser.add_argument("--seed", type=int, default=EVAL_SEED, help="reset seed of the first episode")
+        parser.add_argument("--sequential", action="store_true", help="one episode at a time (slower)")
+        parser.add_argument("--json", type=Path, default=None, help="also write the result here")
+        parser.set_defaults(func=_evaluate)
     else:
-        add_run_args(p, algo_default="cgm")
-        p.add_argument("--episodes", type=int, default=10)
-        p.set_defaults(func=_pipeline)
+        add_run_args(parser, algo_default="cgm")
+        parser.set_defaults(func=_pipeline)
+
+
+def _train_command(args) -> int:
+    _train(args)
+    return 0
 
 
 def _train(args):
@@ -59,8 +66,10 @@ def _train(args):
     if args.eval_every < 0:
         raise ValueError(f"--eval-every must be >= 0 (0: no learning curve), got {args.eval_every}")
     ds = load_dataset(args.dataset, size=args.size, seed=0)
-    out = args.out or Path("runs") / f"{args.dataset}-{args.algo}-{args.preset}-seed{args.seed}"
-    res = train_agent(ds, args.algo, cfg, seed=args.seed, out_dir=out, eval_every=args.eval_every)
+    size = f"-{args.size}" if args.size else ""
+    out = args.out or Path("runs") / f"{args.dataset}{size}-{args.algo}-{args.preset}-seed{args.seed}"
+    res = train_agent(ds, args.algo, cfg, seed=args.seed, out_dir=out, eval_every=args.eval_every,
+                      eval_episodes=args.episodes)
     for p in res.curve:
         print(f"  update {p['step']:>7d}: normalised {p['normalized_mean']:6.1f} +- {p['normalized_std']:5.1f}"
               f"  ({p['cpu_seconds'] / 60:.1f} CPU-min)")
@@ -81,5 +90,5 @@ def _evaluate(args):
 
 def _pipeline(args):
     ckpt = _train(args)
-    return _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=100, sequential=False,
+    return _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=EVAL_SEED, sequential=False,
                                         json=Path(ckpt).parent / "evaluation.json"))

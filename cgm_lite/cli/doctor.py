@@ -44,7 +44,7 @@ def run(check_render: bool = True, out=print) -> int:
         except Exception as e:  # an import can fail in many ways; report each one
             problems.append(f"{name} does not import ({type(e).__name__}: {e}); run `make setup`")
             out(f"{name:<16} MISSING")
-    try:
+    try:  # each package imported here, one by one: a broken one is reported, not a crash of the doctor
         import torch
         out(f"torch threads    {torch.get_num_threads()}  (CPU build: {not torch.cuda.is_available()})")
     except Exception:

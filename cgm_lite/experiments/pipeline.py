@@ -20,17 +20,19 @@ from cgm_lite.advantage.predictor import Predictor, fit_predictor
 from cgm_lite.advantage.value import act_reward_scale, fit_value
 from cgm_lite.agents.registry import algo_spec, build_model
 from cgm_lite.agents.rvs import average_rewards_to_go, target_omega
-from cgm_lite.config import RunConfig, preset
+from cgm_lite.config import DEFAULT_PRESET, RunConfig, preset
 from cgm_lite.data.normalizer import ObsNormalizer
 from cgm_lite.data.transitions import TransitionSampler
 from cgm_lite.experiments.rollout import Agent, evaluate
 from cgm_lite.experiments.train import TrainResult, load_checkpoint, train
 from cgm_lite.mdi.windows import WindowSampler
+from cgm_lite.utils import check_arg
 
 # DT's usual evaluation targets for D4RL's -v2 data (the DT paper); the CGM paper's Table 5 values are
 # not in our copy of the text.
 TARGET_RETURN = {"Hopper-v5": 3600.0, "HalfCheetah-v5": 12000.0, "Walker2d-v5": 5000.0}
 EVAL_SEED = 100  # evaluation episodes use reset seeds 100, 101, ... (training seeds never reach them)
+EVAL_EPISODES = 10  # episodes of an evaluation (the paper's and ACT's 10)
 
 
 def advantage_stage(dataset, cfg: RunConfig, seed: int = 0, normalizer: ObsNormalizer | None = None,
@@ -54,7 +56,7 @@ def dataset_fingerprint(dataset) -> str:
 
 def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
                 out_dir: str | Path = "runs/agent", progress: bool = True, stop_after: int | None = None,
-                eval_every: int = 0, eval_episodes: int = 10) -> TrainResult:
+                eval_every: int = 0, eval_episodes: int = EVAL_EPISODES) -> TrainResult:
     """Train ``algo`` on ``dataset`` with ``cfg`` (default: the lesson preset with ``algo``'s recipe);
     ``out_dir/checkpoint.pt`` holds an agent :func:`load_agent` reads.
 
@@ -63,8 +65,10 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
     (``TrainResult.curve``, also in the checkpoint). Re-running with the same ``out_dir`` resumes the
     training (the advantage stage is recomputed with the same seed, hence the same labels).
     """
-    cfg = preset("lesson", algo) if cfg is None else cfg
+    cfg = preset(DEFAULT_PRESET, algo) if cfg is None else cfg
     spec = algo_spec(algo)
+    check_arg("eval_every", eval_every, integer=True, lo=0, what="0: no learning curve")
+    check_arg("eval_episodes", eval_episodes, integer=True, lo=1)
     if spec.conditioning == "rtg" and dataset.env_id not in TARGET_RETURN:
         raise ValueError(f"dataset env {dataset.env_id!r} has no target return; known: {sorted(TARGET_RETURN)}")
     normalizer = ObsNormalizer.from_dataset(dataset)  # one set of statistics for V, c(s) and the policy
@@ -72,6 +76,8 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
              "dataset_fingerprint": dataset_fingerprint(dataset), "preset": cfg.preset,
              "run_config": cfg.to_dict(), "obs_dim": dataset.obs_dim, "act_dim": dataset.act_dim,
              "normalizer": normalizer.state_dict()}
+    if eval_every:  # a resumed run must evaluate the same way, or its curve would mix two kinds of points
+        extra["evaluation"] = {"every": eval_every, "episodes": eval_episodes, "seed": EVAL_SEED}
     predictor, target = None, None
     if spec.conditioning == "advantage":
         ae, predictor = advantage_stage(dataset, cfg, seed, normalizer, progress)

@@ -11,7 +11,8 @@ serves all that are still running, which is what makes evaluation several times 
 episodes one after the other (``batched=False``).
 
 An :class:`Agent` bundles what the loop needs (model, state statistics, predictor or target return); the
-training CLI stores it in the checkpoint and :func:`load_agent` rebuilds it, checking the env.
+training CLI stores it in the checkpoint and :func:`cgm_lite.experiments.pipeline.load_agent` rebuilds it,
+checking the env.
 """
 from __future__ import annotations
 

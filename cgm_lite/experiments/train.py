@@ -1,4 +1,5 @@
-"""The training loop of the MDI stage: AdamW, linear warm-up, grad clipping, bf16, checkpoints, exact resume.
+"""The training loop of every algorithm: AdamW, linear warm-up, grad clipping, bf16, checkpoints, exact
+resume, learning curves.
 
     cfg = preset("lesson")
     model = CGM(cfg.model.sized(obs_dim, act_dim))
@@ -109,13 +110,19 @@ def check_compatible(state: dict, model, what: str = "checkpoint") -> None:
 RESUMABLE_CHANGES = {("train", "steps"), ("train", "checkpoint_every"), ("train", "log_every")}
 
 
-def check_same_settings(saved: dict | None, given: dict | None, ckpt) -> None:
-    """Refuse to resume a run with other settings than it started with (a longer run is allowed)."""
-    if not saved or not given:
-        return
-    diffs = [f"{sec}.{k}: {saved[sec].get(k)!r} in the checkpoint, {v!r} now"
-             for sec, fields_ in given.items() if isinstance(fields_, dict) and sec in saved
-             for k, v in fields_.items() if (sec, k) not in RESUMABLE_CHANGES and saved[sec].get(k) != v]
+def check_same_settings(saved: dict, given: dict, ckpt) -> None:
+    """Refuse to resume a run with other settings, other data or another evaluation than it started with
+    (``saved`` and ``given``: the checkpoint's ``extra`` and this call's). A longer run is allowed; any
+    other change is refused, also in a section the algorithm does not read (the check does not guess)."""
+    diffs = []
+    run_s, run_g = saved.get("run_config") or {}, given.get("run_config") or {}
+    for sec, fields_ in run_g.items():
+        if isinstance(fields_, dict) and isinstance(run_s.get(sec), dict):
+            diffs += [f"{sec}.{k}: {run_s[sec].get(k)!r} in the checkpoint, {v!r} now" for k, v in fields_.items()
+                      if (sec, k) not in RESUMABLE_CHANGES and run_s[sec].get(k) != v]
+    for key in ("dataset_fingerprint", "evaluation"):
+        if key in saved and key in given and saved[key] != given[key]:
+            diffs.append(f"{key}: {saved[key]!r} in the checkpoint, {given[key]!r} now")
     if diffs:
         raise ValueError(f"{ckpt} was trained with other settings (" + "; ".join(diffs) + "): resume it with "
                          "the same ones or choose another out_dir (nothing is overwritten)")
@@ -139,7 +146,8 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
     existing checkpoint there (its model must match ``model``). ``stop_after``: stop after this many
     updates of *this call* (as an interruption would), keeping the checkpoint: used by the tests.
     A model may define ``after_update()`` (run after every optimiser step: Polyak targets).
-    ``evaluate(model, step) -> dict``, called every ``eval_every`` updates and after the last one, gives
+    ``evaluate(model, step) -> dict``, called every ``eval_every`` updates and after the last one (when
+    ``eval_every`` > 0), gives
     the learning curve: each point gets ``step``, ``seconds`` and ``cpu_seconds`` of training so far
     and is stored in the checkpoint, so a resumed run ends with the same curve.
     """
@@ -156,7 +164,7 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
                              "(nothing is overwritten)")
         state = load_checkpoint(ckpt)
         check_compatible(state, model)
-        check_same_settings(state["extra"].get("run_config"), (extra or {}).get("run_config"), ckpt)
+        check_same_settings(state["extra"], extra or {}, ckpt)
         if state.get("seed", seed) != seed:
             raise ValueError(f"{ckpt} was trained with seed {state['seed']}, not {seed}: resume it with "
                              "the same seed or choose another out_dir (nothing is overwritten)")
@@ -196,6 +204,9 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
         bar.set_postfix(score=result.get("normalized_mean"))
 
     try:
+        due = evaluate is not None and eval_every and step and step % eval_every == 0
+        if due and (not curve or curve[-1]["step"] != step):
+            point()  # an interruption during this point's evaluation saved the step without it
         while step < cfg.steps and (stop_after is None or done_here < stop_after):
             loss = update_step(model, sampler.sample(cfg.batch_size), opt, sched, cfg)
             step, done_here = step + 1, done_here + 1
