@@ -64,7 +64,7 @@ def depthwise_causal_conv(x: torch.Tensor, weight: torch.Tensor, bias: torch.Ten
 
     The CPU speed path of the convolution (``MDIConfig.fast``): for short windows (K = 20) one (K x K)
     matrix per channel is cheaper on a CPU than the depthwise convolution kernel, mostly in the backward
-    pass (see benchmarks/bench_mdi_update.py).
+    pass (see benchmarks/bench_updates.py).
     """
     B, K, C = x.shape
     y = torch.bmm(causal_conv_matrix(weight, K).to(x.dtype), x.permute(2, 1, 0).contiguous())  # (C,K,B)
