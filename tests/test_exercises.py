@@ -35,9 +35,10 @@ def test_welcome_checker_names_each_mistake(capsys):
 # ----------------------------------------------------------------------------- 01
 
 
-def _episodes_dataset():
-    # 5 episodes: fall, cut, cut, fall, and the last one ends with the dataset (neither flag)
-    ends = {2: "t", 5: "o", 9: "o", 12: "t"}
+def _episodes_dataset(ends=None):
+    """15 transitions in 5 episodes; ``ends`` maps an episode's last index to "t" (fall) or "o" (cut);
+    the last episode ends with the dataset (neither flag). Default: fall, cut, cut, fall."""
+    ends = {2: "t", 5: "o", 9: "o", 12: "t"} if ends is None else ends
     n = 15
     term = np.array([ends.get(i) == "t" for i in range(n)])
     tout = np.array([ends.get(i) == "o" for i in range(n)])
@@ -58,19 +59,9 @@ def test_offline_data_checker_accepts_the_printed_precision_and_names_mistakes(c
         ex01.check_timeout_share(ds, 2 / 4)
     with pytest.raises(AssertionError, match="count episode ends"):
         ex01.check_timeout_share(ds, 0.7)
-    falls = _more_falls()  # 3 falls, 1 cut, 1 end of the data: the shares differ
+    falls = _episodes_dataset({2: "t", 5: "o", 9: "t", 12: "t"})  # 3 falls, 1 cut: the shares differ
     with pytest.raises(AssertionError, match="share of falls"):
         ex01.check_timeout_share(falls, 3 / 5)
-
-
-def _more_falls():
-    ends = {2: "t", 5: "o", 9: "t", 12: "t"}
-    n = 15
-    term = np.array([ends.get(i) == "t" for i in range(n)])
-    tout = np.array([ends.get(i) == "o" for i in range(n)])
-    z = np.zeros((n, 2), np.float32)
-    return OfflineDataset(observations=z, actions=np.zeros((n, 1)), rewards=np.zeros(n), next_observations=z,
-                          terminals=term, timeouts=tout)
 
 
 # ----------------------------------------------------------------------------- 02
