@@ -8,8 +8,14 @@ from dataclasses import replace
 import pytest
 
 from cgm_lite import config as C
+from cgm_lite.agents.bc import BCPolicy
+from cgm_lite.agents.cql import CQL
+from cgm_lite.agents.dt import DecisionTransformer
+from cgm_lite.agents.iql import IQL
+from cgm_lite.agents.rvs import RvSPolicy
 from cgm_lite.config import (MLP_TRAIN, RECIPES, STAGES, CQLConfig, GAEConfig, IQLConfig, MDIConfig, MLPConfig,
                              PredictorConfig, RunConfig, TrainConfig, ValueConfig, preset)
+from cgm_lite.mdi.cgm import CGM
 
 ALL_CLASSES = (ValueConfig, GAEConfig, PredictorConfig, MDIConfig, MLPConfig, IQLConfig, CQLConfig, TrainConfig)
 ALGOS = ("cgm", "cgm-noae", "dt", "act", "bc", "rvs", "iql", "cql")
@@ -292,31 +298,15 @@ def test_mlp_sized():
         base.sized(5, 2, widht=3)
 
 
-@pytest.mark.parametrize("build", ["bc", "rvs", "iql", "cql"])
-def test_an_mlp_agent_from_an_unsized_config_says_to_call_sized(build):
-    from cgm_lite.agents.bc import BCPolicy
-    from cgm_lite.agents.cql import CQL
-    from cgm_lite.agents.iql import IQL
-    from cgm_lite.agents.rvs import RvSPolicy
-    cls = {"bc": BCPolicy, "rvs": RvSPolicy, "iql": IQL, "cql": CQL}[build]
+@pytest.mark.parametrize("cls, section, kind", [
+    (BCPolicy, "mlp", MLPConfig), (RvSPolicy, "mlp", MLPConfig), (IQL, "mlp", MLPConfig), (CQL, "mlp", MLPConfig),
+    (CGM, "model", MDIConfig), (DecisionTransformer, "model", MDIConfig)])
+def test_a_network_from_an_unsized_config_says_to_call_sized(cls, section, kind):
     with pytest.raises(ValueError, match=r"obs_dim=0, act_dim=0: give the data's sizes with "
                                          r"cfg.sized\(obs_dim, act_dim\)"):
-        cls(preset("lesson").mlp)
+        cls(getattr(preset("lesson"), section))
     with pytest.raises(ValueError, match="obs_dim=4, act_dim=0: give the data's sizes"):
-        cls(MLPConfig(obs_dim=4))
-    with pytest.raises(ValueError, match="cfg must be an MLPConfig, got MDIConfig"):
-        cls(MDIConfig(obs_dim=4, act_dim=2))
-
-
-@pytest.mark.parametrize("build", ["cgm", "dt"])
-def test_a_model_from_an_unsized_config_says_to_call_sized(build):
-    from cgm_lite.agents.dt import DecisionTransformer
-    from cgm_lite.mdi.cgm import CGM
-    cls = {"cgm": CGM, "dt": DecisionTransformer}[build]
-    with pytest.raises(ValueError, match=r"obs_dim=0, act_dim=0: give the data's sizes with "
-                                         r"cfg.sized\(obs_dim, act_dim\)"):
-        cls(preset("lesson").model)
-    with pytest.raises(ValueError, match="obs_dim=4, act_dim=0: give the data's sizes"):
-        cls(MDIConfig(obs_dim=4))
-    with pytest.raises(ValueError, match="cfg must be an MDIConfig"):
-        cls({"obs_dim": 4, "act_dim": 2})
+        cls(kind(obs_dim=4))
+    other = MDIConfig(obs_dim=4, act_dim=2) if kind is MLPConfig else MLPConfig(obs_dim=4, act_dim=2)
+    with pytest.raises(ValueError, match=f"cfg must be an {kind.__name__}, got {type(other).__name__}"):
+        cls(other)
