@@ -58,7 +58,6 @@ from pathlib import Path
 os.environ.setdefault("XLA_FLAGS", "--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1")
 
 import gymnasium as gym  # noqa: E402
-import jax  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv  # noqa: E402
