@@ -121,7 +121,8 @@ class MDIConfig:
     cond_scale: float = 1.0             # the scalar is divided by this (DT: returns / 1000; advantages: 1)
     ablation: str | None = None         # None = full CGM; "a".."f" = ablation II (see ABLATIONS)
     max_timestep: int = 1000            # size of DT's learned timestep table (CGM uses sinusoids)
-    fast: bool = True                   # CPU speed paths (same numbers, tested); False = the plain equations
+    fast: bool = True                   # CPU speed paths (same numbers, tested; dropout: same distribution,
+                                        # cheaper masks); False = the plain equations and torch's dropout
 
     def __post_init__(self):
         for name in ("obs_dim", "act_dim"):
@@ -308,14 +309,21 @@ PRESETS: dict[str, RunConfig] = {
 # no warm-up, no weight decay, no clipping (the sequence models' clip of 0.25 starves an MLP).
 MLP_TRAIN = {"batch_size": 256, "lr": 3e-4, "warmup_steps": 0, "weight_decay": 0.0, "grad_clip": None}
 
+# The sequence models train under bf16 autocast: measured on hopper-medium-replay, its learning curve
+# matches fp32's within seed noise at ~0.8x the time per update (benchmarks/bench_throughput.py); --fp32
+# turns it off.
+SEQ_TRAIN = {"bf16": True}
+SEQ = {"lesson": {"train": SEQ_TRAIN}, "paper": {"train": SEQ_TRAIN}}
+
 # Each algorithm's published recipe where it differs from a preset (applied on top of the preset; the
 # flags a user gives come last). Sizes stay the preset's at "lesson", so that algorithms compare at one
 # scale; at "paper" they are the published ones.
 RECIPES: dict[str, dict[str, dict[str, dict]]] = {
-    # CGM, its No-AE ablation and the ACT-style actor train with the preset as it is
-    "cgm": {}, "cgm-noae": {}, "act": {},
+    # CGM, its No-AE ablation and the ACT-style actor train with the preset, in bf16 (SEQ_TRAIN)
+    "cgm": SEQ, "cgm-noae": SEQ, "act": SEQ,
     # Decision Transformer (Chen et al. 2021), MuJoCo: 3 layers, 1 head, 128 wide, 100k updates
-    "dt": {"paper": {"model": {"n_layers": 3, "n_heads": 1}, "train": {"steps": 100_000}}},
+    "dt": {"lesson": SEQ["lesson"],
+           "paper": {"model": {"n_layers": 3, "n_heads": 1}, "train": SEQ_TRAIN | {"steps": 100_000}}},
     "bc": {"lesson": {"train": MLP_TRAIN}, "paper": {"train": MLP_TRAIN | {"steps": 1_000_000}}},
     # RvS-R (Emmons et al. 2022): 2 x 1024, lr 1e-3, batches of 16384 at full size
     "rvs": {"lesson": {"train": MLP_TRAIN},

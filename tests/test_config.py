@@ -178,15 +178,23 @@ def test_rvs_recipe_at_paper():
 def test_dt_recipe():
     paper, lesson = preset("paper", "dt"), preset("lesson", "dt")
     assert (paper.model.n_layers, paper.model.n_heads, paper.model.embed_dim) == (3, 1, 128)
-    assert paper.train == replace(preset("paper").train, steps=100_000)  # the paper's optimiser, DT's 100k
-    assert lesson == preset("lesson")  # at lesson: the preset's size (algorithms compare at one scale)
+    # the paper's optimiser in bf16, DT's 100k updates
+    assert paper.train == replace(preset("paper").train, steps=100_000, bf16=True)
+    # at lesson: the preset's size (algorithms compare at one scale), in bf16
+    assert lesson == preset("lesson").override({"train": {"bf16": True}})
     assert (lesson.model.embed_dim, lesson.model.n_layers, lesson.model.n_heads) == (64, 1, 2)
 
 
-@pytest.mark.parametrize("algo", [None, "cgm", "cgm-noae", "act"])
-def test_algorithms_without_a_recipe_get_the_preset(algo):
+@pytest.mark.parametrize("algo", ["cgm", "cgm-noae", "act"])
+def test_the_other_sequence_models_get_the_preset_in_bf16(algo):
     for name in ("lesson", "paper"):
-        assert preset(name, algo) == preset(name)
+        assert preset(name, algo) == preset(name).override({"train": {"bf16": True}})
+        assert preset(name).train.bf16 is False  # the preset itself (notebooks) stays fp32
+
+
+@pytest.mark.parametrize("algo", ["bc", "rvs", "iql", "cql"])
+def test_the_mlp_agents_train_in_fp32(algo):
+    assert preset("lesson", algo).train.bf16 is False and preset("paper", algo).train.bf16 is False
 
 
 def test_an_unknown_algorithm_is_refused_by_preset():
@@ -207,7 +215,7 @@ def test_from_dict_refuses_a_field_of_another_version():
 
 
 def test_recipes_are_valid_overrides():
-    assert {a for a, r in RECIPES.items() if r} == {"dt", "bc", "rvs", "iql", "cql"}
+    assert {a for a, r in RECIPES.items() if r} == set(RECIPES)  # every algorithm has a recipe
     assert MLP_TRAIN == {"batch_size": 256, "lr": 3e-4, "warmup_steps": 0, "weight_decay": 0.0,
                          "grad_clip": None}
     for algo, by_preset in RECIPES.items():

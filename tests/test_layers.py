@@ -1,9 +1,11 @@
-"""layers.mlp: the one MLP builder (V(s), c(s), the decoder of Eq. 15, BC, the pre-training heads)."""
+"""layers: the one MLP builder (V(s), c(s), the decoder of Eq. 15, BC, the pre-training heads) and the one dropout."""
 import pytest
 import torch
 from torch import nn
 
-from cgm_lite.layers import mlp
+from cgm_lite.agents.registry import build_model
+from cgm_lite.config import preset
+from cgm_lite.layers import Dropout, dropout_keep_mask, mlp, use_fast_dropout
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -26,7 +28,7 @@ def test_structure_for_n_hidden(n_hidden):
 def test_dropout_and_tanh_options():
     net = mlp(3, 4, 2, 1, dropout=0.25, tanh=True)
     assert kinds(net) == ["Linear", "ReLU", "Dropout", "Linear", "ReLU", "Dropout", "Linear", "Tanh"]
-    assert all(m.p == 0.25 for m in net if isinstance(m, nn.Dropout))
+    assert all(m.p == 0.25 for m in net if isinstance(m, Dropout)) and sum(isinstance(m, Dropout) for m in net) == 2
     assert kinds(mlp(3, 4, 2, 1, dropout=0.0)) == ["Linear", "ReLU", "Linear", "ReLU", "Linear"]
     assert kinds(mlp(3, 4, 1, 1, tanh=True))[-1] == "Tanh"
 
@@ -50,3 +52,60 @@ def test_forward_by_hand():
         net[2].bias.fill_(0.5)
     # hidden = relu([1, -2, 3]) = [1, 0, 3]; out = 1 + 0 + 9 + 0.5
     assert net(torch.tensor([[1.0, 2.0]])).item() == pytest.approx(10.5)
+
+
+# ---- the one dropout (cheap masks on the fast path) ----
+
+@pytest.mark.parametrize("p", [0.1, 0.5, 0.9])
+def test_dropout_keep_mask_keeps_one_minus_p(p):
+    torch.manual_seed(0)
+    keep = dropout_keep_mask((400, 1000), p)
+    assert keep.dtype == torch.bool and keep.shape == (400, 1000)
+    # 400k Bernoulli draws: the standard error of the rate is <= 0.0008; allow 5 of them
+    assert abs(keep.float().mean().item() - (1 - p)) < 0.004
+    # the lanes of one 64-bit draw are independent: neighbours agree as often as chance says
+    k = keep.flatten().float()
+    agree = (k[0::4] * k[1::4]).mean().item()
+    assert abs(agree - (1 - p) ** 2) < 0.006
+
+
+def test_dropout_keep_mask_odd_sizes_and_seeding():
+    torch.manual_seed(3)
+    a = dropout_keep_mask((7, 3), 0.1)
+    torch.manual_seed(3)
+    b = dropout_keep_mask((7, 3), 0.1)
+    assert a.shape == (7, 3) and torch.equal(a, b)          # seeded by torch's generator
+    assert not torch.equal(a, dropout_keep_mask((7, 3), 0.1))  # and it moves on
+
+
+@pytest.mark.parametrize("fast", [True, False])
+def test_dropout_zeroes_about_p_and_scales_the_rest(fast):
+    torch.manual_seed(0)
+    d = Dropout(0.25, fast=fast).train()
+    x = torch.full((200, 1000), 2.0, requires_grad=True)
+    y = d(x)
+    kept = y != 0
+    assert abs(kept.float().mean().item() - 0.75) < 0.005
+    assert torch.allclose(y[kept], torch.tensor(2.0 / 0.75))   # inverted dropout: E[y] = x
+    y.sum().backward()
+    assert torch.allclose(x.grad, kept.float() / 0.75)        # the gradient flows through the kept ones
+
+
+def test_dropout_is_the_identity_in_eval_mode_and_at_p_zero():
+    x = torch.randn(5, 7)
+    assert Dropout(0.5).eval()(x) is x
+    assert Dropout(0.0).train()(x) is x
+    with pytest.raises(ValueError, match=r"dropout p must be in \[0, 1\), got 1.0"):
+        Dropout(1.0)
+
+
+def test_use_fast_dropout_sets_every_dropout_of_a_model():
+    cfg = preset("lesson")
+    fast = build_model("cgm", cfg, 11, 3)
+    plain = build_model("cgm", cfg.override({"model": {"fast": False}}), 11, 3)
+    drops = [m for m in fast.modules() if isinstance(m, Dropout)]
+    assert len(drops) >= 5 and all(m.fast for m in drops)
+    assert all(not m.fast for m in plain.modules() if isinstance(m, Dropout))
+    assert not any(isinstance(m, torch.nn.Dropout) for m in fast.modules())  # one dropout in the library
+    use_fast_dropout(fast, False)
+    assert not any(m.fast for m in drops)

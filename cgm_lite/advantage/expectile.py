@@ -165,7 +165,7 @@ def fit_expectile(model: nn.Module, inputs: torch.Tensor, targets: Callable[[tor
     Returns the batch loss of every update, (steps,) float64.
     """
     rng = np.random.default_rng(seed)
-    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay, fused=True)
     losses = np.empty(cfg.steps)
     bar = progress_bar(cfg.steps, 0, desc, disable=not progress)
     for step in range(cfg.steps):

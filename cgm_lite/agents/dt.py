@@ -15,7 +15,7 @@ import torch
 import torch.nn as nn
 
 from cgm_lite.config import MDIConfig, check_sized
-from cgm_lite.layers import mlp
+from cgm_lite.layers import Dropout, mlp, use_fast_dropout
 from cgm_lite.mdi.cgm import action_loss, window_positions
 from cgm_lite.mdi.dual_attention import CausalSelfAttentionBlock
 from cgm_lite.mdi.windows import check_inputs
@@ -34,11 +34,12 @@ class DecisionTransformer(nn.Module):
         self.embed_s = nn.Linear(cfg.obs_dim, d)
         self.embed_a = nn.Linear(cfg.act_dim, d)
         self.embed_ln = nn.LayerNorm(d)
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
         self.blocks = nn.ModuleList(CausalSelfAttentionBlock(d, cfg.n_heads, cfg.dropout, cfg.ffn_mult)
                                     for _ in range(cfg.n_layers))
         self.ln_f = nn.LayerNorm(d)
         self.head = mlp(d, d, 0, cfg.act_dim, tanh=True)  # a linear read-out into [-1, 1]
+        use_fast_dropout(self, cfg.fast)
 
     def forward(self, states, actions, cond, mask=None, timesteps=None):
         states, actions, cond, mask, timesteps = check_inputs(self.cfg, states, actions, cond, mask,

@@ -23,6 +23,7 @@ from cgm_lite.mdi.decoder import AdvantageDecoder
 from cgm_lite.mdi.dual_attention import CausalSelfAttentionBlock, DualTransformerBlock, deinterleave, \
     interleave, sinusoidal_positions
 from cgm_lite.config import MDIConfig, check_sized
+from cgm_lite.layers import Dropout, use_fast_dropout
 from cgm_lite.mdi.windows import check_inputs
 
 
@@ -95,7 +96,7 @@ class CGM(nn.Module):
         self.embed_s = nn.Linear(cfg.obs_dim, d)
         self.embed_a = nn.Linear(cfg.act_dim, d)
         self.mask_token = nn.Parameter(torch.zeros(d))  # replaces hidden actions (pre-training only)
-        self.drop = nn.Dropout(cfg.dropout)
+        self.drop = Dropout(cfg.dropout)
         self.intra_s = nn.ModuleList(INTRA[intra](cfg) for _ in range(n if intra else 0))   # Eq. 9-10
         self.intra_a = nn.ModuleList(INTRA[intra](cfg) for _ in range(n if intra else 0))
         self.inter = nn.ModuleList(INTER[inter](cfg) for _ in range(n if inter else 0))     # Eq. 11-13
@@ -103,6 +104,7 @@ class CGM(nn.Module):
         self.decoder = AdvantageDecoder(d, cfg.act_dim, cfg.conv_window, cfg.dropout, cfg.depthwise,
                                         cfg.pos_base, head=head, n_layers=n, n_heads=cfg.n_heads,
                                         ffn_mult=cfg.ffn_mult, fast=cfg.fast)               # Eq. 14-15
+        use_fast_dropout(self, cfg.fast)
 
     def encode(self, states, actions, mask=None, timesteps=None, hide_actions=None, causal: bool = True,
                need_actions: bool = True):

@@ -24,6 +24,8 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from cgm_lite.layers import Dropout
+
 
 def causal_conv1d(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None = None,
                   groups: int = 1) -> torch.Tensor:
@@ -114,7 +116,7 @@ class FeedForward(nn.Module):
     def __init__(self, dim: int, mult: int = 4, dropout: float = 0.0):
         super().__init__()
         self.net = nn.Sequential(nn.Linear(dim, mult * dim), nn.GELU(), nn.Linear(mult * dim, dim),
-                                 nn.Dropout(dropout))
+                                 Dropout(dropout))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
@@ -128,7 +130,7 @@ class ConvFormerBlock(nn.Module):
         super().__init__()
         self.ln1 = nn.LayerNorm(dim)
         self.conv = ConvBlock(dim, window, depthwise, fast)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
         self.ln2 = nn.LayerNorm(dim)
         self.ffn = FeedForward(dim, ffn_mult, dropout)
 
@@ -144,7 +146,7 @@ class ConvModule(nn.Module):
                  fast: bool = True):
         super().__init__()
         self.conv = ConvBlock(dim, window, depthwise, fast)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
 
     def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
         return x + self.drop(self.conv(x, mask))

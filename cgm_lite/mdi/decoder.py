@@ -17,7 +17,7 @@ from __future__ import annotations
 import torch
 import torch.nn as nn
 
-from cgm_lite.layers import mlp
+from cgm_lite.layers import Dropout, mlp
 from cgm_lite.mdi.convformer import ConvBlock
 from cgm_lite.mdi.dual_attention import CausalSelfAttentionBlock, deinterleave, interleave, \
     sinusoidal_positions
@@ -40,7 +40,7 @@ class AdvantageDecoder(nn.Module):
         self.embed = nn.Linear(1, dim)                       # Embed(AE)
         self.ln = nn.LayerNorm(dim)
         self.conv = ConvBlock(dim, window, depthwise, fast)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
         if head == "mlp":                                    # Eq. 15
             self.mlp = mlp(2 * dim, dim, 1, act_dim, dropout, tanh=True)
         else:                                                # ablation (f)

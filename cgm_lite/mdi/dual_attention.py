@@ -26,6 +26,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+from cgm_lite.layers import Dropout
 from cgm_lite.mdi.convformer import FeedForward
 
 
@@ -142,7 +143,7 @@ class DualTransformerBlock(nn.Module):
         self.q_s, self.q_a = nn.Linear(dim, dim), nn.Linear(dim, dim)  # f_q of each Transformer
         self.kv = nn.Linear(dim, 2 * dim)                                # f_k, f_v (shared, Eq. 12)
         self.out_s, self.out_a = nn.Linear(dim, dim), nn.Linear(dim, dim)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
         self.ln2_s, self.ln2_a = nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.ffn_s = FeedForward(dim, ffn_mult, dropout)
         self.ffn_a = FeedForward(dim, ffn_mult, dropout)
@@ -200,7 +201,7 @@ class CausalSelfAttentionBlock(nn.Module):
         self.ln1, self.ln2 = nn.LayerNorm(dim), nn.LayerNorm(dim)
         self.qkv = nn.Linear(dim, 3 * dim)
         self.out = nn.Linear(dim, dim)
-        self.drop = nn.Dropout(dropout)
+        self.drop = Dropout(dropout)
         self.ffn = FeedForward(dim, ffn_mult, dropout)
 
     def forward(self, x, mask=None, causal: bool = True):
