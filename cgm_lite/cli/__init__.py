@@ -1,5 +1,5 @@
 """The command line: ``python -m cgm_lite <command>``; each command lives in the module of its stage:
-``doctor`` (cli/doctor.py), ``datasets`` (cli/datasets.py), ``train | evaluate | pipeline`` (cli/agents.py).
+``doctor`` (cli/doctor.py), ``datasets`` (cli/datasets.py), ``train | evaluate | pipeline`` (cli/agents.py), ``grid | results`` (cli/grid.py).
 
 Only the chosen command's module is imported, and only its arguments are built: ``--help`` and
 ``datasets list`` do not wait for torch (the training commands need it, and import it).
@@ -15,6 +15,8 @@ COMMANDS = {
     "train": "train one agent; re-run the same command to resume",
     "evaluate": "run a checkpoint in MuJoCo: raw and D4RL-normalised returns",
     "pipeline": "value fit -> relabel -> predictor -> train -> evaluate, in one command",
+    "grid": "run an experiment grid (dataset x algo x variant x seed) on Ray; re-run to resume",
+    "results": "aggregate a grid's results: mean +- std over seeds, Markdown and CSV",
 }
 
 
@@ -26,6 +28,9 @@ def command_module(command: str):
     if command == "datasets":
         from cgm_lite.cli import datasets
         return datasets
+    if command in ("grid", "results"):
+        from cgm_lite.cli import grid
+        return grid
     from cgm_lite.cli import agents  # torch, the models and MuJoCo: only for train / evaluate / pipeline
     return agents
 

@@ -1,0 +1,383 @@
+"""The experiment grid: dataset x algo x variant x seed, one training trial each, run by Ray.
+
+    python -m cgm_lite grid experiments/table3.toml            # local Ray, one trial per core
+    python -m cgm_lite grid SPEC --address HEAD:6379           # an existing Ray cluster
+    python -m cgm_lite results experiments/table3.toml         # mean +- std over seeds: Markdown + CSV
+
+A SPEC is a small TOML file (see experiments/tiny.toml); :func:`load_spec` checks every key and name.
+Each trial is :func:`cgm_lite.experiments.pipeline.train_agent` (the code of ``train``), evaluated every
+``eval_every`` updates on ``eval_episodes`` episodes with fixed seeds: its learning curve, the paper's
+Fig. 6/7. Its score is the last point of the curve ("last iteration", as CORL reports).
+
+One results store: ``data/results/<spec name>/`` (committed, small) holds ``spec.json`` and one JSON
+per trial (spec, seed, dataset fingerprint, library versions, curve, score, times); the checkpoints live
+in ``cache/grid/<spec name>/`` (git-ignored). Resumable: running the same command again skips every trial
+with a readable result, and a trial that was cut off continues from its last checkpoint and ends with the
+weights and curve of an uninterrupted run (``train``'s exact resume).
+
+Network: the local Ray starts no dashboard and no client server; its own gRPC services (gcs_server,
+raylet, workers) listen on the machine's interfaces, not on 127.0.0.1 only -- Ray 2.61 offers no switch
+for that (``_node_ip_address="127.0.0.1"`` is rewritten to the host's address by Ray itself). On a machine
+other people can reach, run the grid behind a firewall.
+
+Why Ray core tasks and not Ray Tune: the grid is fixed (no search, no early stopping), and ``train``
+already checkpoints and resumes exactly; Tune would add a second checkpoint format, its own result
+folders and pandas / pyarrow to the install, for nothing this grid uses.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import socket
+import statistics
+import sys
+import time
+import tomllib
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+from cgm_lite.agents.registry import ALGOS
+from cgm_lite.config import ABLATIONS, PRESETS, RunConfig, preset
+from cgm_lite.data.regenerated import NAMES, ROOT, parse_name
+from cgm_lite.utils import atomic_write_bytes, atomic_write_json, check_arg
+
+RESULTS_ROOT = ROOT / "data" / "results"
+CACHE_ROOT = ROOT / "cache" / "grid"
+RESULT_FORMAT = "cgm_lite-trial-1"
+CGM_ALGOS = ("cgm", "cgm-noae")  # the algorithms built on the CGM network: ablation II applies to them
+FULL = "full"  # the variant without an ablation
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """What a grid runs: every (dataset, algo, variant, seed); variants apply to the CGM algorithms."""
+    name: str                             # the results folder: data/results/<name>/
+    datasets: tuple[str, ...]             # dataset names (python -m cgm_lite datasets list)
+    algos: tuple[str, ...]                # registry names (cgm, cgm-noae, dt, act, bc, rvs, iql, cql)
+    seeds: tuple[int, ...] = (0,)         # one trial per seed
+    variants: tuple[str, ...] = (FULL,)   # "full" and / or ablation II letters "a".."f" (CGM algos only)
+    preset: str = "lesson"                # the starting settings (with each algo's recipe)
+    updates: int = 20_000                 # training updates of every trial
+    eval_every: int = 2_500               # updates between the points of the learning curve
+    eval_episodes: int = 10               # episodes per point (reset seeds 100, 101, ...)
+    dataset_size: int | None = None       # transitions per dataset (None: the level's default)
+    overrides: dict = field(default_factory=dict)  # config changes for every trial: {"train": {"lr": 1e-3}}
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in d.items()}
+
+
+@dataclass(frozen=True)
+class Trial:
+    dataset: str
+    algo: str
+    variant: str
+    seed: int
+
+    @property
+    def id(self) -> str:
+        algo = self.algo if self.variant == FULL else f"{self.algo}-{self.variant}"
+        return f"{self.dataset}__{algo}__seed{self.seed}"
+
+
+def _names(key: str, value, allowed) -> tuple:
+    if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value:
+        raise ValueError(f"spec key {key!r} must be a non-empty list, got {value!r}")
+    for v in value:
+        if v not in allowed:
+            raise ValueError(f"spec key {key!r}: unknown value {v!r}; valid values: {', '.join(map(str, allowed))}")
+    if len(set(value)) != len(value):
+        raise ValueError(f"spec key {key!r} lists a value twice: {value!r}")
+    return tuple(value)
+
+
+def spec_from_dict(d: dict, name: str) -> GridSpec:
+    """A checked :class:`GridSpec` from the TOML's table; unknown keys and names list the valid ones."""
+    allowed = [f.name for f in fields(GridSpec) if f.name != "name"]
+    for k in d:
+        if k not in allowed:
+            raise ValueError(f"unknown spec key {k!r}; valid keys: {', '.join(allowed)}")
+    for k in ("datasets", "algos"):
+        if k not in d:
+            raise ValueError(f"the spec needs {k!r} (a list)")
+    for k in d["datasets"] if isinstance(d["datasets"], list) else []:
+        if k not in NAMES:
+            parse_name(k)  # raises with the valid names and a close match
+    datasets = _names("datasets", d["datasets"], NAMES)
+    algos = _names("algos", d["algos"], tuple(ALGOS))
+    variants = _names("variants", d.get("variants", [FULL]), (FULL, *ABLATIONS))
+    if set(variants) != {FULL} and not set(algos) & set(CGM_ALGOS):
+        raise ValueError(f"spec variants {list(variants)} are ablations of CGM, but no CGM algorithm "
+                         f"({', '.join(CGM_ALGOS)}) is in algos {list(algos)}")
+    seeds = d.get("seeds", [0])
+    if not isinstance(seeds, list) or not seeds or len(set(seeds)) != len(seeds) or \
+            not all(isinstance(s, int) and not isinstance(s, bool) and s >= 0 for s in seeds):
+        raise ValueError(f"spec key 'seeds' must be a non-empty list of distinct integers >= 0, got {seeds!r}")
+    check_arg("preset", d.get("preset", "lesson"), choices=tuple(PRESETS))
+    for k in ("updates", "eval_every", "eval_episodes"):
+        if k in d:
+            check_arg(k, d[k], integer=True, lo=1)
+    if d.get("dataset_size") is not None:
+        check_arg("dataset_size", d["dataset_size"], integer=True, lo=100)
+    overrides = d.get("overrides", {})
+    if not isinstance(overrides, dict):
+        raise ValueError(f"spec key 'overrides' must be a table of config sections, got {overrides!r}")
+    spec = GridSpec(name=name, datasets=datasets, algos=algos, seeds=tuple(seeds), variants=variants,
+                    **{k: d[k] for k in ("preset", "updates", "eval_every", "eval_episodes", "dataset_size")
+                       if k in d}, overrides=overrides)
+    for trial in trials(spec):
+        trial_config(spec, trial)  # every trial's settings are valid (a bad override fails now)
+    return spec
+
+
+def load_spec(path: str | Path) -> GridSpec:
+    """Read a TOML spec; its name is the ``name`` key if given, else the file's stem."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no grid spec at {path}")
+    try:
+        d = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise ValueError(f"{path} is not valid TOML: {e}") from e
+    name = d.pop("name", path.stem)
+    if not isinstance(name, str) or not name or any(c in name for c in "/\\ ") or name.startswith("."):
+        raise ValueError(f"spec name must be a plain folder name, got {name!r}")
+    return spec_from_dict(d, name)
+
+
+def trials(spec: GridSpec) -> list[Trial]:
+    """Every trial of the grid, seed by seed: one seed of every (dataset, algo, variant) before the next
+    seed, so a grid cut short is already a table."""
+    return [Trial(ds, algo, variant, seed) for seed in spec.seeds for ds in spec.datasets for algo in spec.algos
+            for variant in (spec.variants if algo in CGM_ALGOS else (FULL,))]
+
+
+def trial_config(spec: GridSpec, trial: Trial) -> RunConfig:
+    """The preset with the algo's recipe, the spec's overrides, its length and the trial's ablation."""
+    cfg = preset(spec.preset, trial.algo).override(spec.overrides)
+    ablation = None if trial.variant == FULL else trial.variant
+    return cfg.override({"train": {"steps": spec.updates}, "model": {"ablation": ablation}})
+
+
+def versions() -> dict:
+    import gymnasium
+    import mujoco
+    import numpy
+    import torch
+
+    import cgm_lite
+    return {"cgm_lite": cgm_lite.__version__, "torch": torch.__version__, "numpy": numpy.__version__,
+            "mujoco": mujoco.__version__, "gymnasium": gymnasium.__version__,
+            "python": platform.python_version()}
+
+
+def read_result(path: Path) -> dict | None:
+    """A trial's result, or None if missing; a truncated or foreign file is reported and ignored."""
+    if not path.exists():
+        return None
+    try:
+        r = json.loads(path.read_text())
+        if r.get("format") != RESULT_FORMAT:
+            raise ValueError(f"format {r.get('format')!r}")
+        return r
+    except (ValueError, AttributeError) as e:
+        print(f"[grid] {path.name} is not a readable result ({e}): the trial runs again", flush=True)
+        return None
+
+
+def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) -> dict:
+    """Train and evaluate one trial (resuming its checkpoint), write its result JSON, return it."""
+    import torch
+
+    from cgm_lite.data.regenerated import load_dataset
+    from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_fingerprint, train_agent
+
+    torch.set_num_threads(1)
+    spec, trial = GridSpec(**spec_dict), Trial(**trial)
+    t0, c0 = time.time(), time.process_time()
+    ds = load_dataset(trial.dataset, size=spec.dataset_size, seed=0, progress=False)
+    res = train_agent(ds, trial.algo, trial_config(spec, trial), seed=trial.seed,
+                      out_dir=Path(cache_dir) / trial.id, progress=False, eval_every=spec.eval_every,
+                      eval_episodes=spec.eval_episodes)
+    last = res.curve[-1]
+    state = torch.load(res.checkpoint, map_location="cpu", weights_only=True)
+    result = {"format": RESULT_FORMAT, "trial": asdict(trial), "id": trial.id, "spec": spec.to_dict(),
+              "dataset_fingerprint": dataset_fingerprint(ds), "versions": versions(),
+              "updates": res.steps, "curve": res.curve, "eval_seed": EVAL_SEED,
+              "score": {"normalized_mean": last["normalized_mean"], "normalized_std": last["normalized_std"],
+                        "return_mean": last["return_mean"], "step": last["step"],
+                        "rule": "last point of the learning curve (no checkpoint selection)"},
+              "times": {"train_seconds": round(state["clock"]["seconds"], 1),
+                        "train_cpu_seconds": round(state["clock"]["cpu_seconds"], 1),
+                        "this_call_seconds": round(time.time() - t0, 1),
+                        "this_call_cpu_seconds": round(time.process_time() - c0, 1)},
+              "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1"}
+    atomic_write_json(Path(results_dir) / f"{trial.id}.json", result)
+    return result
+
+
+GROWABLE = ("datasets", "algos", "variants", "seeds")  # lists a grid may extend (new trials only)
+
+
+def check_spec_unchanged(spec: GridSpec, results_dir: Path) -> None:
+    """Refuse a spec that changed under an existing results folder, naming the difference.
+
+    A grid may grow: more datasets, algos, variants or seeds add trials and leave the finished ones
+    valid. Any other change (updates, preset, evaluation, overrides, a removed entry) would mix results
+    of two settings in one table, and is refused."""
+    saved_path = results_dir / "spec.json"
+    if not saved_path.exists():
+        return
+    saved, now = json.loads(saved_path.read_text()), spec.to_dict()
+    diffs = []
+    for k in sorted(set(saved) | set(now)):
+        old, new = saved.get(k), now.get(k)
+        if k in GROWABLE and isinstance(old, list) and isinstance(new, list) and set(old) <= set(new):
+            continue
+        if old != new:
+            diffs.append(f"{k}: {old!r} there, {new!r} now")
+    if diffs:
+        raise ValueError(f"the spec changed under {results_dir} (" + "; ".join(diffs) + "): restore it, or "
+                         "give the new grid another name (nothing is overwritten; adding datasets, algos, "
+                         "variants or seeds is allowed)")
+
+
+def check_address(address: str, timeout: float = 3.0) -> None:
+    """Fail within seconds, with a clear message, when a Ray head at ``host:port`` cannot be reached."""
+    if address == "auto":
+        return
+    hostport = address.split("://", 1)[-1]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"--address must be HOST:PORT (or ray://HOST:PORT, or auto), got {address!r}")
+    try:
+        socket.create_connection((host, int(port)), timeout=timeout).close()
+    except OSError as e:
+        raise ValueError(f"cannot reach a Ray cluster at {address} ({e}); start one with "
+                         "`ray start --head` there, or leave --address out for a local run") from None
+
+
+def _status(done: int, running: list[str], left: int, durations: list[float], slots: int) -> str:
+    eta = ""
+    if durations:
+        mean = statistics.fmean(durations)
+        eta = f"; ~{mean * (left + len(running)) / max(1, slots) / 60:.0f} min left (mean trial {mean / 60:.1f} min)"
+    return f"[grid] {done} done, {len(running)} running, {left} waiting{eta}"
+
+
+def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: str | Path = CACHE_ROOT,
+             address: str | None = None, max_concurrent: int | None = None, ray_temp: str | Path | None = None,
+             heartbeat: float = 60.0) -> dict:
+    """Run every trial of ``spec`` that has no result yet on Ray; returns {"done", "ran", "failed"}."""
+    import ray
+
+    results_dir, cache_dir = Path(results_root) / spec.name, Path(cache_root) / spec.name
+    check_spec_unchanged(spec, results_dir)
+    if address:
+        check_address(address)
+    all_trials = trials(spec)
+    todo = [t for t in all_trials if read_result(results_dir / f"{t.id}.json") is None]
+    print(f"[grid] {spec.name}: {len(all_trials)} trials, {len(all_trials) - len(todo)} done, "
+          f"{len(todo)} to run", flush=True)
+    results_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(results_dir / "spec.json", spec.to_dict())
+    if not todo:
+        return {"done": len(all_trials), "ran": 0, "failed": []}
+    from cgm_lite.data.regenerated import load_dataset
+    for name in sorted({t.dataset for t in todo}):  # generated once, here, not by two workers at once
+        load_dataset(name, size=spec.dataset_size, seed=0)
+    slots = max_concurrent or (os.cpu_count() or 1)
+    check_arg("max_concurrent", slots, integer=True, lo=1)
+    os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")  # no usage report (and no internet here)
+    # Ray starts its workers at niceness 15: behind any other busy process they starve (measured here:
+    # 44 s to import torch in a worker while two trainings ran, 2.4 s at niceness 0). The trials are the work.
+    os.environ.setdefault("RAY_worker_niceness", "0")
+    init = dict(include_dashboard=False, log_to_driver=False, configure_logging=True, logging_level="warning")
+    if address:
+        try:
+            ray.init(address=address, **init)
+        except ConnectionError as e:
+            raise ValueError(f"cannot connect to Ray at {address}: {e}") from None
+    else:
+        temp = Path(ray_temp) if ray_temp else ROOT / "cache" / "ray"
+        temp.mkdir(parents=True, exist_ok=True)
+        ray.init(num_cpus=slots, _temp_dir=str(temp.resolve()), **init)
+    remote = ray.remote(num_cpus=1, max_calls=1)(run_trial)  # a fresh process per trial
+    pending, running, durations, failed, ran = {}, {}, [], [], 0
+    queue = list(todo)
+    try:
+        while queue or pending:
+            while queue and len(pending) < slots:
+                t = queue.pop(0)
+                ref = remote.remote(spec.to_dict(), asdict(t), str(results_dir), str(cache_dir))
+                pending[ref], running[t.id] = t, time.time()
+            ready, _ = ray.wait(list(pending), num_returns=1, timeout=heartbeat)
+            for ref in ready:
+                t = pending.pop(ref)
+                took = time.time() - running.pop(t.id)
+                try:
+                    r = ray.get(ref)
+                    durations.append(took)
+                    ran += 1
+                    print(f"[grid] {t.id}: {r['score']['normalized_mean']:.1f} +- {r['score']['normalized_std']:.1f}"
+                          f" after {r['updates']} updates ({took / 60:.1f} min)", flush=True)
+                except Exception as e:  # noqa: BLE001 - a failed trial is reported, the others go on
+                    failed.append(t.id)
+                    print(f"[grid] {t.id} FAILED: {str(e).strip().splitlines()[-1][:300]}", flush=True)
+            done = len(all_trials) - len(queue) - len(pending) - len(failed)
+            print(_status(done, list(running), len(queue), durations, slots), flush=True)
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        print(f"[grid] interrupted: {len(pending)} running trial(s) stopped at their last checkpoint; "
+              "run the same command again to finish the rest", flush=True)
+        raise
+    finally:
+        ray.shutdown()
+    return {"done": len(all_trials) - len(failed), "ran": ran, "failed": failed}
+
+
+def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> tuple[str, list[dict]]:
+    """Mean +- std over seeds of each (dataset, algo, variant): a Markdown table and CSV rows.
+
+    Writes ``table.md`` and ``table.csv`` into the results folder; missing trials are counted, not guessed.
+    """
+    results_dir = Path(results_root) / spec.name
+    cells: dict[tuple[str, str], list[float]] = {}
+    for t in trials(spec):
+        r = read_result(results_dir / f"{t.id}.json")
+        column = t.algo if t.variant == FULL else f"{t.algo}-{t.variant}"
+        cells.setdefault((t.dataset, column), [])
+        if r is not None:
+            cells[(t.dataset, column)].append(r["score"]["normalized_mean"])
+    columns = list(dict.fromkeys(c for _, c in cells))
+    rows, md = [], [f"| dataset | {' | '.join(columns)} |", "|---" * (len(columns) + 1) + "|"]
+    for ds in spec.datasets:
+        line = []
+        for c in columns:
+            xs = cells.get((ds, c), [])
+            mean = statistics.fmean(xs) if xs else None
+            std = statistics.pstdev(xs) if len(xs) > 1 else 0.0 if xs else None
+            rows.append({"dataset": ds, "algo": c, "n": len(xs), "of": len(spec.seeds),
+                         "mean": None if mean is None else round(mean, 2),
+                         "std": None if std is None else round(std, 2)})
+            line.append("—" if mean is None else f"{mean:.1f} ± {std:.1f} ({len(xs)}/{len(spec.seeds)})")
+        md.append(f"| {ds} | {' | '.join(line)} |")
+    text = (f"Normalised score (last point of the learning curve, {spec.eval_episodes} episodes), mean ± std "
+            f"over seeds (done/planned); {spec.preset} preset, {spec.updates} updates.\n\n" + "\n".join(md) + "\n")
+    buf = io.StringIO()
+    writer = csv.DictWriter(buf, fieldnames=["dataset", "algo", "n", "of", "mean", "std"])
+    writer.writeheader()
+    writer.writerows(rows)
+    if results_dir.exists():
+        atomic_write_bytes(results_dir / "table.md", text.encode())
+        atomic_write_bytes(results_dir / "table.csv", buf.getvalue().encode())
+    return text, rows
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit("use: python -m cgm_lite grid SPEC")

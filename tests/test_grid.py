@@ -1,0 +1,183 @@
+"""The experiment grid (cgm_lite/experiments/grid.py): spec checks, trial list, results store, tables,
+and the tiny grid on a local Ray with 2 CPUs: complete, then interrupted and resumed."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from cgm_lite.experiments import grid as G
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ROOT / "experiments" / "tiny.toml"
+
+
+def spec(**kw):
+    d = {"datasets": ["hopper-medium-replay"], "algos": ["cgm"], "seeds": [0], "updates": 100} | kw
+    return G.spec_from_dict(d, "t")
+
+
+# ---- the spec ----
+
+@pytest.mark.parametrize("change, message", [
+    ({"datasets": ["hopper-medium-replya"]}, r"unknown dataset 'hopper-medium-replya'\. Did you mean 'hopper-medium-replay'"),
+    ({"algos": ["ppo"]}, r"spec key 'algos': unknown value 'ppo'; valid values: cgm, cgm-noae, dt, act"),
+    ({"variants": ["full", "z"]}, r"spec key 'variants': unknown value 'z'; valid values: full, a, b, c, d, e, f"),
+    ({"seeds": [0, 0]}, r"'seeds' must be a non-empty list of distinct integers"),
+    ({"algos": "cgm"}, r"spec key 'algos' must be a non-empty list, got 'cgm'"),
+    ({"updates": 0}, r"updates must be"),
+    ({"preset": "huge"}, r"preset must be one of"),
+    ({"overrides": {"train": {"lr": -1.0}}}, r"lr"),
+    ({"epochs": 3}, r"unknown spec key 'epochs'; valid keys: datasets, algos, seeds, variants"),
+])
+def test_a_bad_spec_names_the_key_and_the_valid_values(change, message):
+    with pytest.raises(ValueError, match=message):
+        spec(**change)
+
+
+def test_variants_need_a_cgm_algorithm():
+    with pytest.raises(ValueError, match=r"ablations of CGM, but no CGM algorithm \(cgm, cgm-noae\)"):
+        spec(algos=["dt"], variants=["a"])
+
+
+def test_load_spec_reads_toml_and_reports_bad_files(tmp_path):
+    s = G.load_spec(TINY)
+    assert s.name == "tiny" and s.datasets == ("hopper-medium-replay", "hopper-random") and s.seeds == (0, 1)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("datasets = [")
+    with pytest.raises(ValueError, match="bad.toml is not valid TOML"):
+        G.load_spec(bad)
+    with pytest.raises(FileNotFoundError, match="no grid spec at"):
+        G.load_spec(tmp_path / "missing.toml")
+
+
+def test_trials_cross_datasets_algos_variants_seeds():
+    s = spec(datasets=["hopper-medium-replay", "walker2d-medium"], algos=["cgm", "dt"], variants=["full", "a"],
+             seeds=[0, 1])
+    ids = [t.id for t in G.trials(s)]
+    # per seed and dataset: cgm full, cgm-a, dt (no variants); seed 0 everywhere before seed 1
+    assert len(ids) == 2 * 2 * 3 and len(set(ids)) == len(ids)
+    assert ids[:6] == ["hopper-medium-replay__cgm__seed0", "hopper-medium-replay__cgm-a__seed0",
+                       "hopper-medium-replay__dt__seed0", "walker2d-medium__cgm__seed0",
+                       "walker2d-medium__cgm-a__seed0", "walker2d-medium__dt__seed0"]
+    assert all(i.endswith("seed1") for i in ids[6:])
+
+
+def test_trial_config_is_the_recipe_with_the_spec_on_top():
+    s = spec(algos=["cgm", "bc"], variants=["full", "c"], overrides={"train": {"lr": 5e-4}}, updates=1234)
+    by_id = {t.id: G.trial_config(s, t) for t in G.trials(s)}
+    c = by_id["hopper-medium-replay__cgm-c__seed0"]
+    assert (c.model.ablation, c.train.steps, c.train.lr, c.train.bf16) == ("c", 1234, 5e-4, True)
+    b = by_id["hopper-medium-replay__bc__seed0"]
+    assert (b.model.ablation, b.train.steps, b.train.batch_size, b.train.bf16) == (None, 1234, 256, False)
+
+
+# ---- the results store ----
+
+def test_a_changed_spec_is_refused_naming_the_difference(tmp_path):
+    s = spec()
+    (tmp_path / "t").mkdir()
+    (tmp_path / "t" / "spec.json").write_text(json.dumps(s.to_dict()))
+    G.check_spec_unchanged(s, tmp_path / "t")  # the same spec: fine
+    G.check_spec_unchanged(spec(seeds=[0, 1], algos=["cgm", "dt"]), tmp_path / "t")  # a grown grid: fine
+    with pytest.raises(ValueError, match=r"the spec changed under .*\(updates: 100 there, 200 now\)"):
+        G.check_spec_unchanged(spec(updates=200), tmp_path / "t")
+    with pytest.raises(ValueError, match=r"\(datasets: \['hopper-medium-replay'\] there, \['walker2d-medium'\] now\)"):
+        G.check_spec_unchanged(spec(datasets=["walker2d-medium"]), tmp_path / "t")  # a removed entry
+
+
+def test_a_truncated_result_is_reported_and_ignored(tmp_path, capsys):
+    p = tmp_path / "x.json"
+    p.write_text('{"format": "cgm_lite-trial-1", "score": {"normal')
+    assert G.read_result(p) is None
+    assert "x.json is not a readable result" in capsys.readouterr().out
+    assert G.read_result(tmp_path / "missing.json") is None
+
+
+def test_an_unreachable_address_fails_within_seconds():
+    t0 = time.time()
+    with pytest.raises(ValueError, match=r"cannot reach a Ray cluster at 127.0.0.1:9"):
+        G.check_address("127.0.0.1:9")          # nothing listens on the discard port
+    with pytest.raises(ValueError, match=r"cannot reach a Ray cluster at ray://no-such-head.invalid:10001"):
+        G.check_address("ray://no-such-head.invalid:10001", timeout=1.0)  # the name does not resolve
+    with pytest.raises(ValueError, match=r"--address must be HOST:PORT"):
+        G.check_address("nowhere")
+    assert time.time() - t0 < 10
+
+
+def test_aggregate_gives_mean_and_std_over_seeds(tmp_path):
+    s = spec(algos=["cgm", "dt"], seeds=[0, 1, 2])
+    scores = {"cgm": [10.0, 20.0, 30.0], "dt": [5.0, 7.0]}  # dt seed 2 missing
+    (tmp_path / "t").mkdir()
+    for algo, xs in scores.items():
+        for seed, x in enumerate(xs):
+            (tmp_path / "t" / f"hopper-medium-replay__{algo}__seed{seed}.json").write_text(
+                json.dumps({"format": G.RESULT_FORMAT, "score": {"normalized_mean": x}}))
+    text, rows = G.aggregate(s, tmp_path)
+    by = {r["algo"]: r for r in rows}
+    assert (by["cgm"]["mean"], by["cgm"]["std"], by["cgm"]["n"]) == (20.0, 8.16, 3)  # population std
+    assert (by["dt"]["mean"], by["dt"]["std"], by["dt"]["n"], by["dt"]["of"]) == (6.0, 1.0, 2, 3)
+    assert "| hopper-medium-replay | 20.0 ± 8.2 (3/3) | 6.0 ± 1.0 (2/3) |" in text
+    assert (tmp_path / "t" / "table.csv").read_text().splitlines()[1] == "hopper-medium-replay,cgm,3,3,20.0,8.16"
+
+
+# ---- the tiny grid on Ray ----
+
+def grid_cmd(tmp_path, *extra):
+    return [sys.executable, "-m", "cgm_lite", "grid", str(TINY), "--results", str(tmp_path / "results"),
+            "--cache", str(tmp_path / "cache"), *extra]
+
+
+def ray_processes(temp: Path, wait: float = 15.0) -> list[str]:
+    """Ray processes of this checkout still running (exited ones, <defunct>, are waited for only)."""
+    deadline = time.time() + wait
+    while True:
+        out = subprocess.run(["pgrep", "-af", "raylet|gcs_server|ray::"], capture_output=True, text=True).stdout
+        left = [ln for ln in out.splitlines() if (str(temp) in ln or "ray::" in ln) and "<defunct>" not in ln]
+        if not left or time.time() > deadline:
+            return left
+        time.sleep(0.5)
+
+
+def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    results = tmp_path / "results" / "tiny"
+    # 1. interrupt (Ctrl-C) once the first result is written
+    p = subprocess.Popen(grid_cmd(tmp_path, "--max-concurrent", "2"), stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
+    deadline = time.time() + 240
+    while time.time() < deadline and not list(results.glob("*__seed*.json")) and p.poll() is None:
+        time.sleep(0.2)
+    p.send_signal(signal.SIGINT)
+    out1 = p.communicate(timeout=60)[0]
+    assert p.returncode == 130, out1
+    first = {f.name: (f.stat().st_mtime_ns, f.read_text()) for f in results.glob("*__seed*.json")}
+    assert 1 <= len(first) < 4, out1
+    assert "interrupted" in out1
+    assert not ray_processes(ROOT / "cache" / "ray"), "Ray processes left after Ctrl-C"
+    # 2. the same command finishes only what is missing
+    out2 = subprocess.run(grid_cmd(tmp_path), capture_output=True, text=True, env=env, cwd=ROOT, timeout=240)
+    assert out2.returncode == 0, out2.stdout + out2.stderr
+    assert f"[grid] tiny: 4 trials, {len(first)} done, {4 - len(first)} to run" in out2.stdout
+    files = sorted(results.glob("*__seed*.json"))
+    assert len(files) == 4
+    for f in files:
+        if f.name in first:  # a finished trial is never recomputed
+            assert (f.stat().st_mtime_ns, f.read_text()) == first[f.name]
+        r = json.loads(f.read_text())
+        assert r["updates"] == 50 and r["curve"][-1]["step"] == 50 and len(r["curve"]) == 1
+        assert r["score"]["normalized_mean"] == r["curve"][-1]["normalized_mean"]
+        assert set(r["versions"]) >= {"cgm_lite", "torch", "mujoco"} and len(r["dataset_fingerprint"]) == 12
+    assert not ray_processes(ROOT / "cache" / "ray"), "Ray processes left after the grid"
+    # 3. the table
+    res = subprocess.run([sys.executable, "-m", "cgm_lite", "results", str(TINY), "--results",
+                          str(tmp_path / "results")], capture_output=True, text=True, env=env, cwd=ROOT)
+    assert res.returncode == 0 and "| hopper-medium-replay |" in res.stdout and "(2/2)" in res.stdout
+    assert (results / "table.md").exists() and (results / "table.csv").exists()
+    # 4. running it once more does nothing
+    again = subprocess.run(grid_cmd(tmp_path), capture_output=True, text=True, env=env, cwd=ROOT, timeout=120)
+    assert "4 trials, 4 done, 0 to run" in again.stdout
