@@ -108,6 +108,9 @@ def test_aliases_and_config_changes():
                                     "value": {"sigma": 0.7}}
     assert config_changes(parse()) == {}  # nothing given: every setting stays the preset's
     assert config_changes(parse("--train.steps", "9", "--bf16")) == {"train": {"steps": 9, "bf16": True}}
+    # --fp32 turns off the sequence models' bf16 recipe
+    assert config_changes(parse("--fp32")) == {"train": {"bf16": False}}
+    assert preset("lesson", "cgm").override(config_changes(parse("--fp32"))).train.bf16 is False
 
 
 def test_flag_types_reach_a_valid_config():
@@ -157,7 +160,7 @@ def test_a_value_the_config_refuses_exits_2_before_loading_data(monkeypatch, cap
 # ----------------------------------------------------------------------------- one command at a time
 
 def test_commands_and_their_modules():
-    assert list(cgm_lite.cli.COMMANDS) == ["doctor", "datasets", "train", "evaluate", "pipeline"]
+    assert list(cgm_lite.cli.COMMANDS) == ["doctor", "datasets", "train", "evaluate", "pipeline", "grid", "results"]
     for name in cgm_lite.cli.COMMANDS:
         module = cgm_lite.cli.command_module(name)
         assert callable(module.add_arguments), name
@@ -165,6 +168,8 @@ def test_commands_and_their_modules():
     assert cgm_lite.cli.command_module("datasets").__name__ == "cgm_lite.cli.datasets"
     for name in ("train", "evaluate", "pipeline"):
         assert cgm_lite.cli.command_module(name) is cgm_lite.cli.agents
+    assert cgm_lite.cli.command_module("grid") is cgm_lite.cli.command_module("results")
+    assert cgm_lite.cli.command_module("grid").__name__ == "cgm_lite.cli.grid"
 
 
 @pytest.mark.parametrize("command, argv, attrs", [

@@ -37,6 +37,8 @@ def add_run_args(p, algo_default: str | None = None) -> None:
                    help="evaluate every N updates for a learning curve in the checkpoint (0: none)")
     p.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="episodes of each evaluation")
     add_config_flags(p, ALIASES)
+    p.add_argument("--fp32", dest="train.bf16", action="store_false", default=argparse.SUPPRESS,
+                   help="train in fp32 (the sequence models default to bf16 autocast); = --no-bf16")
 
 
 def add_arguments(command: str, parser) -> None:

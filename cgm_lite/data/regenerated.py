@@ -25,11 +25,11 @@ from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
-from tqdm.auto import tqdm
 
 from cgm_lite.data.dataset import OfflineDataset
 from cgm_lite.data.policies import BehaviourPolicy, load_policy
 from cgm_lite.glbackend import check_mujoco_importable
+from cgm_lite.utils import progress_bar
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (cgm_lite/data/regenerated.py)
 POLICY_DIR = ROOT / "data" / "policies"
@@ -155,10 +155,13 @@ def generate(name: str, size: int | None = None, seed: int = 0, progress: bool =
     rec = recipe(name, size, seed)
     total = sum(n for _, n in rec["segments"])
     parts = []
-    with tqdm(total=total, desc=f"generating {name}", unit="step", disable=not progress) as bar:
+    bar = progress_bar(total, desc=f"generating {name}", disable=not progress)  # lines in a log file
+    try:
         for k, (path, n) in enumerate(rec["segments"]):
             policy = None if path == "uniform" else load_policy(path)
             parts.append(collect(rec["env_id"], policy, n, seed=seed * 100_003 + k, progress=bar))
+    finally:
+        bar.close()
     arrays = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     meta = {"fingerprint": rec["fingerprint"], "seed": seed, "format": FORMAT_VERSION,
             "segments": [[Path(p).name if p != "uniform" else p, n] for p, n in rec["segments"]]}
