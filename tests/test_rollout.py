@@ -69,6 +69,40 @@ def test_rtg_loop_decreases_by_the_rewards():
     assert 0 < first5 < res.returns[0]
 
 
+@pytest.mark.parametrize("algo", ["cgm-noae", "dt"])
+def test_rtg_loop_against_hand_computed_returns_to_go(algo):
+    """Issue #19: the No-AE agent (and DT) is fed R_1 = target, R_t+1 = R_t - r_t, in its window."""
+    import gymnasium as gym
+    ag = agent(algo, target_return=3600.0)
+    res = evaluate(ag, episodes=1, seed=3, max_steps=7)
+    env = gym.make("Hopper-v5")  # replay the episode by hand: same reset seed, the recorder's action 0.1
+    env.reset(seed=3)
+    rewards = [env.step(np.full(3, 0.1, np.float32))[1] for _ in range(int(res.lengths[0]))]
+    expected = [3600.0]
+    for r in rewards[:-1]:
+        expected.append(expected[-1] - r)
+    seen = [c[2][0] for c in ag.model.calls]  # the window (K = 4) at each step
+    assert [w[-1].item() for w in seen] == pytest.approx(expected, rel=1e-6)
+    for t, w in enumerate(seen):  # left-padded: zeros, then R_max(1,t-2) .. R_t
+        n = min(t + 1, 4)
+        assert w[:4 - n].tolist() == [0.0] * (4 - n)
+        assert w[4 - n:].tolist() == pytest.approx(expected[t + 1 - n:t + 1], rel=1e-6)
+    assert res.returns[0] == pytest.approx(sum(rewards))
+
+
+@pytest.mark.parametrize("algo, layer", [("cgm-noae", "decoder.embed"), ("dt", "embed_r")])
+def test_returns_to_go_enter_both_networks_divided_by_1000(algo, layer):
+    from cgm_lite.agents.registry import RTG_SCALE, build_model
+    model = build_model(algo, preset("lesson", algo), 11, 3).eval()
+    seen = []
+    model.get_submodule(layer).register_forward_hook(lambda m, inp, out: seen.append(inp[0].clone()))
+    B, K = 2, 5
+    model(torch.zeros(B, K, 11), torch.zeros(B, K, 3), torch.full((B, K), 3600.0), torch.ones(B, K, dtype=torch.bool),
+          torch.arange(K).repeat(B, 1))
+    assert RTG_SCALE == 1000.0 and model.cfg.cond_scale == RTG_SCALE
+    assert seen[0].flatten().tolist() == pytest.approx([3.6] * B * K)
+
+
 def test_cgm_loop_asks_the_predictor_every_step_and_hides_a_t():
     pred = ConstPredictor()
     ag = agent("cgm", predictor=pred)

@@ -15,7 +15,7 @@ def add_arguments(command: str, doc) -> None:
 
 
 REQUIRED = ["numpy", "torch", "mujoco", "gymnasium", "matplotlib", "ipywidgets", "jupyterlab", "nbval",
-            "imageio_ffmpeg", "h5py", "tqdm", "meshcat"]
+            "imageio_ffmpeg", "h5py", "tqdm", "meshcat", "ray"]
 
 
 def _version(name: str) -> str:
