@@ -295,12 +295,15 @@ PRESETS: dict[str, RunConfig] = {
     # minutes on this CPU. V and c(s): ACT's tau = 5e-3 lags ~1/tau = 200 updates behind, and a few
     # thousand updates leave V far from converged, so the lesson uses a faster target (tau 0.05), lr 1e-3,
     # 128 units and no weight decay (on hopper-medium-replay: corr ~0.9 with the Monte-Carlo returns).
+    # 20k updates: the shipped hopper-medium-replay curves (README, "What the curves say") stop rising after
+    # ~10-20k updates at this size, and walker2d-medium-replay went from 3.0 at 3k to 48.7 at 20k (issue
+    # #18); `train --quick` keeps a few-minute demo (QUICK_STEPS).
     "lesson": RunConfig(
         preset="lesson",
         value=ValueConfig(steps=3000, lr=1e-3, tau=0.05, hidden=128, weight_decay=0.0),
         predictor=PredictorConfig(steps=2000, batch_size=256, lr=1e-3, hidden=128),
         model=MDIConfig(embed_dim=64, n_layers=1),
-        train=TrainConfig(steps=3_000, lr=1e-3, warmup_steps=200, checkpoint_every=500),
+        train=TrainConfig(steps=20_000, lr=1e-3, warmup_steps=200, checkpoint_every=500),
     ),
 }
 
@@ -345,6 +348,7 @@ def check_sized(cfg, kind: type) -> None:
 
 
 DEFAULT_PRESET = "lesson"  # what train / pipeline use unless told otherwise
+QUICK_STEPS = 3_000        # `train --quick` / `pipeline --quick`: a demo of a few minutes, not a trained agent
 
 
 def preset(name: str, algo: str | None = None) -> RunConfig:

@@ -14,7 +14,7 @@ import cgm_lite.cli
 import cgm_lite.cli.agents
 from cgm_lite import config as C
 from cgm_lite.cli.flags import config_changes, field_comments
-from cgm_lite.config import (CQLConfig, GAEConfig, IQLConfig, MDIConfig, MLPConfig, PredictorConfig, TrainConfig,
+from cgm_lite.config import (QUICK_STEPS, CQLConfig, GAEConfig, IQLConfig, MDIConfig, MLPConfig, PredictorConfig, TrainConfig,
                              ValueConfig, preset)
 from cgm_lite.experiments.train import TrainResult
 
@@ -269,3 +269,21 @@ def test_train_command_uses_the_algorithms_recipe_and_prints_the_curve(monkeypat
     cgm_lite.cli.main(["train", "--dataset", "hopper-medium-replay", "--algo", "cql"])
     assert seen["out_dir"] == Path("runs") / "hopper-medium-replay-cql-lesson-seed0"
     assert seen["cfg"] == preset("lesson", "cql") and seen["eval_every"] == 0
+
+
+def test_quick_trains_the_demo_length_and_says_it_is_not_converged(monkeypatch, capsys, tmp_path):
+    seen = []
+
+    def fake_train_agent(ds, algo, cfg, seed, out_dir, eval_every, eval_episodes):
+        seen.append(cfg)
+        return TrainResult(cfg.train.steps, [0.1], 1.0, tmp_path / "checkpoint.pt", [])
+
+    monkeypatch.setattr(cgm_lite.cli.agents, "train_agent", fake_train_agent)
+    monkeypatch.setattr(cgm_lite.cli.agents, "load_dataset", lambda name, size, seed: "data")
+    base = ["train", "--dataset", "hopper-medium-replay", "--algo", "cgm", "--out", str(tmp_path)]
+    assert cgm_lite.cli.main(base) == 0
+    assert cgm_lite.cli.main(base + ["--quick"]) == 0
+    assert "NOT trained to convergence (the lesson preset trains 20000" in capsys.readouterr().out
+    assert cgm_lite.cli.main(base + ["--quick", "--steps", "500"]) == 0  # --steps wins
+    assert [c.train.steps for c in seen] == [20_000, QUICK_STEPS, 500] and QUICK_STEPS == 3000
+    assert seen[1] == preset("lesson", "cgm").override({"train": {"steps": QUICK_STEPS}})

@@ -36,7 +36,7 @@ def test_lesson_and_paper_differ_where_documented():
     t = paper.train
     assert (t.lr, t.warmup_steps, t.grad_clip, t.batch_size, t.steps) == (1e-4, 10_000, 0.25, 64, 300_000)
     assert (t.weight_decay, t.betas) == (1e-4, (0.9, 0.999))
-    assert (lesson.train.lr, lesson.train.warmup_steps, lesson.train.steps) == (1e-3, 200, 3000)
+    assert (lesson.train.lr, lesson.train.warmup_steps, lesson.train.steps) == (1e-3, 200, 20_000)
     assert lesson.train.grad_clip == 0.25 and lesson.train.batch_size == 64   # unchanged by the lesson
     # the advantage module: ACT's settings
     assert (paper.value.steps, paper.value.tau, paper.value.hidden, paper.value.n_layers) == (200_000, 5e-3,
@@ -96,7 +96,7 @@ def test_override_changes_only_what_it_names():
     cfg = base.override({"train": {"steps": 5}, "gae": {"lam": 0.3}, "model": {"ablation": "c"}})
     assert cfg.train.steps == 5 and cfg.gae.lam == 0.3 and cfg.model.ablation == "c"
     assert cfg.train.lr == base.train.lr and cfg.value == base.value and cfg.preset == "lesson"
-    assert base.train.steps == 3000  # the preset itself is untouched
+    assert base.train.steps == 20_000  # the preset itself is untouched
     assert base.override({}) == base
 
 

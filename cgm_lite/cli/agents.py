@@ -13,7 +13,7 @@ from pathlib import Path
 
 from cgm_lite.agents.registry import ALGOS
 from cgm_lite.cli.flags import add_config_flags, config_changes
-from cgm_lite.config import DEFAULT_PRESET, PRESETS, preset
+from cgm_lite.config import DEFAULT_PRESET, PRESETS, QUICK_STEPS, preset
 from cgm_lite.data import load_dataset
 from cgm_lite.experiments.pipeline import EVAL_EPISODES, EVAL_SEED, load_agent, train_agent
 from cgm_lite.experiments.rollout import evaluate
@@ -37,6 +37,9 @@ def add_run_args(p, algo_default: str | None = None) -> None:
                    help="evaluate every N updates for a learning curve in the checkpoint (0: none)")
     p.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="episodes of each evaluation")
     add_config_flags(p, ALIASES)
+    p.add_argument("--quick", action="store_true",
+                   help=f"a demo of a few minutes: {QUICK_STEPS} updates unless --steps says otherwise (the "
+                        "agent is not trained to convergence)")
     p.add_argument("--fp32", dest="train.bf16", action="store_false", default=argparse.SUPPRESS,
                    help="train in fp32 (the sequence models default to bf16 autocast); = --no-bf16")
 
@@ -64,7 +67,13 @@ def _train_command(args) -> int:
 
 
 def _train(args):
-    cfg = preset(args.preset, args.algo).override(config_changes(args))
+    changes = config_changes(args)
+    if args.quick and "steps" not in changes.get("train", {}):
+        changes.setdefault("train", {})["steps"] = QUICK_STEPS
+    cfg = preset(args.preset, args.algo).override(changes)
+    if args.quick:
+        print(f"--quick: {cfg.train.steps} updates, a demo: the agent is NOT trained to convergence (the "
+              f"{args.preset} preset trains {preset(args.preset, args.algo).train.steps}; see README)")
     if args.eval_every < 0:
         raise ValueError(f"--eval-every must be >= 0 (0: no learning curve), got {args.eval_every}")
     ds = load_dataset(args.dataset, size=args.size, seed=0)
