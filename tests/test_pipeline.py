@@ -232,3 +232,26 @@ def test_resume_refuses_another_dataset(tmp_path):
     other = toy_dataset(200, seed=1)
     with _pytest.raises(ValueError, match="dataset_fingerprint"):
         train_agent(other, "bc", cfg.override({"train": {"steps": 8}}), out_dir=tmp_path, progress=False)
+
+
+def test_a_finished_advantage_stage_is_kept_and_reused(tmp_path, ds, monkeypatch):
+    """A rerun skips V, relabelling and c(s) (their file in the run folder), with the same labels; a stage
+    file made with other settings is refused."""
+    calls, real = [], pipeline.advantage_stage
+
+    def counting(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(pipeline, "advantage_stage", counting)
+    cfg = tiny("cgm")
+    pipeline.train_agent(ds, "cgm", cfg, out_dir=tmp_path, progress=False)
+    assert len(calls) == 1 and (tmp_path / pipeline.ADVANTAGE_FILE).exists()
+    first = torch.load(tmp_path / pipeline.ADVANTAGE_FILE, weights_only=True)
+    fresh = real(ds, cfg, 0, ObsNormalizer.from_dataset(ds), False)[0]  # recomputed by hand: the same labels
+    assert np.array_equal(first["advantages"].numpy(), np.asarray(fresh.advantages, np.float32))
+    longer = cfg.override({"train": {"steps": 5}})
+    res = pipeline.train_agent(ds, "cgm", longer, out_dir=tmp_path, progress=False)
+    assert len(calls) == 1 and res.steps == 5  # resumed without redoing the stage
+    with pytest.raises(ValueError, match=r"advantage_stage.pt was made with other settings \(gae differ"):
+        pipeline.train_agent(ds, "cgm", longer.override({"gae": {"lam": 0.5}}), out_dir=tmp_path, progress=False)

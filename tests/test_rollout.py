@@ -245,3 +245,34 @@ def test_cli_train_then_evaluate(tmp_path):
     assert out["episodes"] == 2 and out["algo"] == "bc" and "normalized_mean" in out
     p = run("evaluate", "--checkpoint", str(tmp_path / "missing.pt"))
     assert p.returncode == 2 and "no checkpoint at" in p.stderr
+
+
+def test_pipeline_command_writes_summary_report_and_curve_then_resumes(tmp_path, small, capsys):
+    """Issue #18: the headless main job's stages, its summary.json / report.md / curve.png, and a rerun."""
+    import json
+
+    import cgm_lite.cli
+    argv = ["pipeline", "--dataset", "hopper-medium-replay", "--size", "3000", "--algo", "bc", "--steps", "20",
+            "--eval-every", "10", "--episodes", "2", "--out", str(tmp_path)]
+    assert cgm_lite.cli.main(argv) == 0
+    out = capsys.readouterr().out
+    assert [ln.split("]")[0] for ln in out.splitlines() if ln.startswith("[pipeline")] == \
+        ["[pipeline 1/4", "[pipeline 2/4", "[pipeline 3/4", "[pipeline 4/4"]
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    ev = json.loads((tmp_path / "evaluation.json").read_text())
+    assert summary["updates"] == 20 and [p["step"] for p in summary["curve"]] == [10, 20]
+    assert summary["score"]["normalized_mean"] == ev["normalized_mean"] and summary["score"]["episodes"] == 2
+    assert [s["stage"] for s in summary["stages"]] == ["dataset", "training", "evaluation", "report"]
+    report = (tmp_path / "report.md").read_text()
+    assert f"{ev['normalized_mean']:.1f} +- {ev['normalized_std']:.1f}" in report and "| 20 |" in report
+    assert (tmp_path / "curve.png").stat().st_size > 1000
+    before = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert cgm_lite.cli.main(argv) == 0  # a rerun: training is finished, nothing is retrained
+    after = torch.load(tmp_path / "checkpoint.pt", weights_only=True)
+    assert after["step"] == 20 and after["losses"] == before["losses"] and after["curve"] == before["curve"]
+    assert state_dicts_equal_raw(after["model"], before["model"])
+    assert "trained bc for 20 updates" in capsys.readouterr().out
+
+
+def state_dicts_equal_raw(a: dict, b: dict) -> bool:
+    return a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)

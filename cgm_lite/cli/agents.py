@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 from cgm_lite.agents.registry import ALGOS
@@ -17,12 +18,13 @@ from cgm_lite.config import DEFAULT_PRESET, PRESETS, QUICK_STEPS, preset
 from cgm_lite.data import load_dataset
 from cgm_lite.experiments.pipeline import EVAL_EPISODES, EVAL_SEED, load_agent, train_agent
 from cgm_lite.experiments.rollout import evaluate
-from cgm_lite.utils import atomic_write_json
+from cgm_lite.utils import atomic_write_bytes, atomic_write_json
 
 ALIASES = {"--steps": "train.steps", "--lam": "gae.lam", "--bf16": "train.bf16"}
+PIPELINE_EVAL_EVERY = 2500  # the pipeline's learning curve: an evaluation every 2,500 updates
 
 
-def add_run_args(p, algo_default: str | None = None) -> None:
+def add_run_args(p, algo_default: str | None = None, eval_every: int = 0) -> None:
     """The arguments of a training run (``train`` and ``pipeline``), every setting of the config included."""
     p.add_argument("--dataset", required=True, help="e.g. hopper-medium-replay (see `datasets list`)")
     p.add_argument("--algo", default=algo_default, required=algo_default is None, choices=list(ALGOS),
@@ -33,8 +35,9 @@ def add_run_args(p, algo_default: str | None = None) -> None:
     p.add_argument("--seed", type=int, default=0, help="seeds the fits, the model and the batches")
     p.add_argument("--out", type=Path, default=None,
                    help="run folder (default runs/<dataset>[-<size>]-<algo>-<preset>-seed<seed>)")
-    p.add_argument("--eval-every", type=int, default=0,
-                   help="evaluate every N updates for a learning curve in the checkpoint (0: none)")
+    p.add_argument("--eval-every", type=int, default=eval_every,
+                   help=f"evaluate every N updates for a learning curve in the checkpoint (0: none; default "
+                        f"{eval_every})")
     p.add_argument("--episodes", type=int, default=EVAL_EPISODES, help="episodes of each evaluation")
     add_config_flags(p, ALIASES)
     p.add_argument("--quick", action="store_true",
@@ -57,7 +60,7 @@ def add_arguments(command: str, parser) -> None:
         parser.add_argument("--json", type=Path, default=None, help="also write the result here")
         parser.set_defaults(func=_evaluate)
     else:
-        add_run_args(parser, algo_default="cgm")
+        add_run_args(parser, algo_default="cgm", eval_every=PIPELINE_EVAL_EVERY)
         parser.set_defaults(func=_pipeline)
 
 
@@ -66,7 +69,7 @@ def _train_command(args) -> int:
     return 0
 
 
-def _train(args):
+def _train(args, ds=None):
     changes = config_changes(args)
     if args.quick and "steps" not in changes.get("train", {}):
         changes.setdefault("train", {})["steps"] = QUICK_STEPS
@@ -76,7 +79,7 @@ def _train(args):
               f"{args.preset} preset trains {preset(args.preset, args.algo).train.steps}; see README)")
     if args.eval_every < 0:
         raise ValueError(f"--eval-every must be >= 0 (0: no learning curve), got {args.eval_every}")
-    ds = load_dataset(args.dataset, size=args.size, seed=0)
+    ds = load_dataset(args.dataset, size=args.size, seed=0) if ds is None else ds
     size = f"-{args.size}" if args.size else ""
     out = args.out or Path("runs") / f"{args.dataset}{size}-{args.algo}-{args.preset}-seed{args.seed}"
     res = train_agent(ds, args.algo, cfg, seed=args.seed, out_dir=out, eval_every=args.eval_every,
@@ -100,6 +103,79 @@ def _evaluate(args):
 
 
 def _pipeline(args):
-    ckpt = _train(args)
-    return _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=EVAL_SEED, sequential=False,
-                                        json=Path(ckpt).parent / "evaluation.json"))
+    """dataset -> (V, relabel, c(s)) -> training -> evaluation -> summary.json, report.md, curve.png.
+
+    Each stage says when it starts and how long it took; training shows its own progress and time left. A
+    rerun in the same folder resumes: finished stages are not redone (the dataset is cached, the advantage
+    stage is kept in the run folder, training continues its checkpoint)."""
+    t0, stages = time.time(), []
+    preset(args.preset, args.algo).override(config_changes(args))  # a bad setting fails before any work
+    needs_adv = ALGOS[args.algo].conditioning == "advantage"
+    plan = ["dataset", "advantage stage (V, relabel, c(s)) + training" if needs_adv else "training",
+            "evaluation", "report"]
+
+    def stage(i, text):
+        stages.append({"stage": plan[i], "started_s": round(time.time() - t0, 1)})
+        print(f"[pipeline {i + 1}/{len(plan)}] {text}", flush=True)
+
+    stage(0, f"dataset {args.dataset}")
+    ds = load_dataset(args.dataset, size=args.size, seed=0)
+    stage(1, f"{plan[1]}: {args.algo}, the progress bars below show each part's time left")
+    ckpt = _train(args, ds)
+    stage(2, f"evaluation: {args.episodes} episodes (reset seeds from {EVAL_SEED})")
+    out = Path(ckpt).parent
+    _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=EVAL_SEED, sequential=False,
+                                 json=out / "evaluation.json"))
+    stage(3, f"report in {out}")
+    write_report(out, args, stages, time.time() - t0)
+    return 0
+
+
+def write_report(out: Path, args, stages: list, seconds: float) -> dict:
+    """summary.json, report.md and curve.png of a pipeline run folder."""
+    import torch
+    ev = json.loads((out / "evaluation.json").read_text())
+    state = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=True)
+    curve = state["curve"]
+    ckpt = out / "checkpoint.pt"
+    commands = {"evaluate": f"python -m cgm_lite evaluate --checkpoint {ckpt} --episodes 10",
+                "resume or train longer": f"python -m cgm_lite pipeline --dataset {args.dataset} --algo {args.algo} "
+                                          f"--out {out} --steps N",
+                "video / 3-D view": "notebook 07 (load_agent, render.render_states, meshcat_view.export_html) "
+                                    f"with load_agent('{ckpt}')"}
+    summary = {"dataset": args.dataset, "algo": args.algo, "preset": args.preset, "seed": args.seed,
+               "updates": state["step"], "score": {k: ev[k] for k in ("normalized_mean", "normalized_std",
+                                                                     "return_mean", "length_mean", "episodes")},
+               "score_rule": "the final agent (last iteration), 10 episodes from reset seed 100",
+               "curve": curve, "training_seconds": round(state["clock"]["seconds"], 1),
+               "training_cpu_seconds": round(state["clock"]["cpu_seconds"], 1),
+               "pipeline_seconds_this_call": round(seconds, 1), "stages": stages,
+               "quick": bool(getattr(args, "quick", False)), "commands": commands}
+    atomic_write_json(out / "summary.json", summary)
+    if curve:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        ax.errorbar([p["step"] for p in curve], [p["normalized_mean"] for p in curve],
+                    yerr=[p["normalized_std"] for p in curve], marker="o", capsize=3)
+        ax.set(xlabel="updates", ylabel="normalised score", title=f"{args.algo} on {args.dataset}")
+        fig.tight_layout()
+        fig.savefig(out / "curve.png", dpi=100)
+        plt.close(fig)
+    s = summary["score"]
+    lines = [f"# {args.algo} on {args.dataset} ({args.preset} preset, seed {args.seed})", "",
+             f"- normalised score: **{s['normalized_mean']:.1f} +- {s['normalized_std']:.1f}** over {s['episodes']} "
+             f"episodes (episode length {s['length_mean']:.0f}), after {state['step']} updates",
+             f"- training: {summary['training_seconds'] / 60:.1f} min ({summary['training_cpu_seconds'] / 60:.1f} "
+             f"CPU-min, evaluations excluded); this call of the pipeline: {seconds / 60:.1f} min"]
+    if summary["quick"]:
+        lines.append("- **--quick**: a demo length; the agent is not trained to convergence")
+    if curve:
+        lines += ["", "Learning curve (`curve.png`):", "", "| updates | normalised |", "|---|---|"]
+        lines += [f"| {p['step']} | {p['normalized_mean']:.1f} +- {p['normalized_std']:.1f} |" for p in curve]
+    lines += ["", "Next:", ""] + [f"- {k}: `{v}`" for k, v in commands.items()]
+    atomic_write_bytes(out / "report.md", ("\n".join(lines) + "\n").encode())
+    print(f"summary: {out / 'summary.json'}; report: {out / 'report.md'}"
+          + (f"; curve: {out / 'curve.png'}" if curve else ""))
+    return summary

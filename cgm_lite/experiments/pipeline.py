@@ -10,6 +10,8 @@ nothing else; with ``eval_every`` it also holds the learning curve.
 from __future__ import annotations
 
 import hashlib
+import io
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +28,7 @@ from cgm_lite.data.transitions import TransitionSampler
 from cgm_lite.experiments.rollout import Agent, evaluate
 from cgm_lite.experiments.train import TrainResult, load_checkpoint, train
 from cgm_lite.mdi.windows import WindowSampler
-from cgm_lite.utils import check_arg
+from cgm_lite.utils import atomic_write_bytes, check_arg
 
 # DT's usual evaluation targets for D4RL's -v2 data (the DT paper); the CGM paper's Table 5 values are
 # not in our copy of the text.
@@ -42,6 +44,37 @@ def advantage_stage(dataset, cfg: RunConfig, seed: int = 0, normalizer: ObsNorma
     ae = relabel(dataset, vfit.model, cfg.gae)
     pfit = fit_predictor(ae, cfg.predictor, seed, normalizer, progress)
     return ae, pfit.model
+
+
+ADVANTAGE_FILE = "advantage_stage.pt"  # in the run folder: the labels and c(s) of a finished advantage stage
+
+
+def cached_advantage_stage(dataset, cfg: RunConfig, seed: int, normalizer: ObsNormalizer, progress: bool,
+                           out_dir, fingerprint: str) -> tuple[np.ndarray, float, Predictor]:
+    """:func:`advantage_stage` once per run folder: (AE labels (N,), adv_factor, c(s)).
+
+    A finished stage is kept in ``out_dir/advantage_stage.pt`` (atomic, ``weights_only``), so a rerun
+    after an interruption goes straight to training with the same labels (the stage is deterministic under
+    the seed: the same numbers as recomputing them). A stage file made with other settings, data or seed is
+    refused, like a checkpoint.
+    """
+    key = {"value": asdict(cfg.value), "gae": asdict(cfg.gae), "predictor": asdict(cfg.predictor),
+           "seed": int(seed), "dataset_fingerprint": fingerprint}
+    path = Path(out_dir) / ADVANTAGE_FILE if out_dir is not None else None
+    if path is not None and path.exists():
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        if state.get("key") != key:
+            diffs = [k for k in key if state.get("key", {}).get(k) != key[k]]
+            raise ValueError(f"{path} was made with other settings ({', '.join(diffs)} differ): resume with "
+                             "the same ones or choose another out_dir (nothing is overwritten)")
+        return state["advantages"].numpy(), float(state["adv_factor"]), Predictor.from_blob(state["predictor"], str(path))
+    ae, predictor = advantage_stage(dataset, cfg, seed, normalizer, progress)
+    if path is not None:
+        buf = io.BytesIO()
+        torch.save({"key": key, "advantages": torch.from_numpy(np.asarray(ae.advantages, np.float32)),
+                    "adv_factor": float(ae.adv_factor), "predictor": predictor.to_blob()}, buf)
+        atomic_write_bytes(path, buf.getvalue())
+    return np.asarray(ae.advantages, np.float32), float(ae.adv_factor), predictor
 
 
 def dataset_fingerprint(dataset) -> str:
@@ -80,9 +113,9 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
         extra["evaluation"] = {"every": eval_every, "episodes": eval_episodes, "seed": EVAL_SEED}
     predictor, target = None, None
     if spec.conditioning == "advantage":
-        ae, predictor = advantage_stage(dataset, cfg, seed, normalizer, progress)
-        cond = ae.advantages
-        extra |= {"predictor": predictor.to_blob(), "adv_factor": float(ae.adv_factor)}
+        cond, adv_factor, predictor = cached_advantage_stage(dataset, cfg, seed, normalizer, progress, out_dir,
+                                                             extra["dataset_fingerprint"])
+        extra |= {"predictor": predictor.to_blob(), "adv_factor": adv_factor}
     elif spec.conditioning == "rtg":
         cond, target = returns_to_go(dataset.rewards, dataset.terminals, dataset.timeouts), \
             TARGET_RETURN[dataset.env_id]
