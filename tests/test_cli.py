@@ -203,7 +203,7 @@ def test_build_parser_builds_only_the_chosen_commands_arguments(capsys):
                                                                                      "c.pt"])
     assert (ev.episodes, ev.seed, ev.sequential) == (10, 100, False)
     pl = cgm_lite.cli.build_parser(["pipeline", "--dataset", "d"]).parse_args(["pipeline", "--dataset", "d"])
-    assert pl.algo == "cgm" and pl.episodes == 10 and pl.eval_every == 0
+    assert pl.algo == "cgm" and pl.episodes == 10 and pl.eval_every == 2500  # the pipeline draws its curve
     no_algo = ["train", "--dataset", "d"]
     with pytest.raises(SystemExit):  # train has no default algorithm
         cgm_lite.cli.build_parser(no_algo).parse_args(no_algo)
