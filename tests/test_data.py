@@ -10,7 +10,10 @@ from cgm_lite.data.dataset import OfflineDataset
 def test_package_reexports_only_the_loader():
     assert cgm_lite.data.load_dataset is data.load_dataset and cgm_lite.data.NAMES == data.NAMES
     assert set(cgm_lite.data.__all__) == {"load_dataset", "NAMES"}
-    assert "hopper-medium-replay" in data.NAMES and len(data.NAMES) == 15
+    assert "hopper-medium-replay" in data.NAMES and len(data.LOCOMOTION_NAMES) == 15
+    assert data.MAZE_NAMES == ("pointmaze-umaze", "pointmaze-umaze-dense", "pointmaze-medium",
+                               "pointmaze-medium-dense", "pointmaze-large", "pointmaze-large-dense")
+    assert data.NAMES == data.LOCOMOTION_NAMES + data.MAZE_NAMES
 
 
 @pytest.fixture()

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cgm_lite.data.scores import normalized_score
+from cgm_lite.data.scores import has_reference, normalized_score
 from cgm_lite.utils import atomic_write_bytes
 
 ARRAYS = ("observations", "actions", "rewards", "next_observations", "terminals", "timeouts")
@@ -132,7 +132,7 @@ class OfflineDataset:
                "terminals": int(self.terminals.sum()), "timeouts": int(self.timeouts.sum()),
                "return_mean": float(rets.mean()), "return_std": float(rets.std()),
                "return_min": float(rets.min()), "return_max": float(rets.max())}
-        if self.env_id is not None:
+        if self.env_id is not None and has_reference(self.env_id):
             norm = normalized_score(self.env_id, rets)
             out["normalized_mean"], out["normalized_std"] = float(norm.mean()), float(norm.std())
         return out

@@ -26,6 +26,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from cgm_lite.data import mazes
 from cgm_lite.data.dataset import OfflineDataset
 from cgm_lite.data.policies import BehaviourPolicy, load_policy
 from cgm_lite.glbackend import check_mujoco_importable
@@ -35,7 +36,11 @@ ROOT = Path(__file__).resolve().parents[2]  # the repository (cgm_lite/data/rege
 POLICY_DIR = ROOT / "data" / "policies"
 ENVS = {"hopper": "Hopper-v5", "halfcheetah": "HalfCheetah-v5", "walker2d": "Walker2d-v5"}
 LEVELS = ("random", "medium", "medium-replay", "expert", "medium-expert")
-NAMES = tuple(f"{e}-{lv}" for e in ENVS for lv in LEVELS)
+LOCOMOTION_NAMES = tuple(f"{e}-{lv}" for e in ENVS for lv in LEVELS)
+# PointMaze (cgm_lite/data/mazes.py): a planner + controller stream, sparse or dense reward for the test goal
+MAZE_NAMES = tuple(f"pointmaze-{m}{r}" for m in mazes.MAZE_ENVS for r in ("", "-dense"))
+NAMES = LOCOMOTION_NAMES + MAZE_NAMES
+MAZE_RECIPE = [mazes.P_GAIN, mazes.D_GAIN, mazes.ACTION_NOISE, mazes.GOAL_RADIUS, mazes.EPISODE_STEPS]
 DEFAULT_SIZE = 200_000
 MAX_SIZE = 1_000_000
 FORMAT_VERSION = 1
@@ -79,6 +84,13 @@ def recipe(name: str, size: int | None = None, seed: int = 0) -> dict:
         raise ValueError(f"size must be in 1..{MAX_SIZE:,}, got {size}")
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    if env == "pointmaze":
+        maze = level.removesuffix("-dense")
+        n = int(size or mazes.DEFAULT_SIZES[maze])
+        return {"name": name, "env_id": mazes.MAZE_ENVS[maze], "seed": int(seed), "segments": [("pointmaze", n)],
+                "maze": maze, "reward": "dense" if level.endswith("-dense") else "sparse",
+                "fingerprint": hashlib.sha256(json.dumps([FORMAT_VERSION, name, seed, n, MAZE_RECIPE]).encode())
+                .hexdigest()[:12]}
     table = levels(env)
     snap = lambda key: POLICY_DIR / env / table[key]  # noqa: E731
     if level in ("random", "medium", "expert"):
@@ -154,6 +166,8 @@ def generate(name: str, size: int | None = None, seed: int = 0, progress: bool =
     """Build the dataset of ``recipe(name, size, seed)`` from the behaviour policies (no cache)."""
     rec = recipe(name, size, seed)
     total = sum(n for _, n in rec["segments"])
+    if "maze" in rec:
+        return _generate_maze(rec, total, seed, progress)
     parts = []
     bar = progress_bar(total, desc=f"generating {name}", disable=not progress)  # lines in a log file
     try:
@@ -166,6 +180,23 @@ def generate(name: str, size: int | None = None, seed: int = 0, progress: bool =
     meta = {"fingerprint": rec["fingerprint"], "seed": seed, "format": FORMAT_VERSION,
             "segments": [[Path(p).name if p != "uniform" else p, n] for p, n in rec["segments"]]}
     return OfflineDataset(**arrays, name=name, env_id=rec["env_id"], meta=meta)
+
+
+def _generate_maze(rec: dict, total: int, seed: int, progress: bool) -> OfflineDataset:
+    bar = progress_bar(total, desc=f"generating {rec['name']}", disable=not progress)
+    try:
+        arrays = mazes.generate_pointmaze(rec["maze"], total, seed, rec["reward"], progress=bar)
+    finally:
+        bar.close()
+    reached = int(arrays.pop("goals_reached"))
+    mazes.register()
+    env = gym.make(rec["env_id"]).unwrapped
+    start, goal = mazes.test_cells(env.maze.maze_map)
+    env.close()
+    meta = {"fingerprint": rec["fingerprint"], "seed": seed, "format": FORMAT_VERSION, "segments": [["pointmaze", total]],
+            "controller_goals_reached": reached, "test_start_cell": list(start), "test_goal_cell": list(goal),
+            "reward": rec["reward"]}
+    return OfflineDataset(**arrays, name=rec["name"], env_id=rec["env_id"], meta=meta)
 
 
 def cache_path(name: str, size: int | None = None, seed: int = 0, cache_dir=None) -> Path:
@@ -204,8 +235,12 @@ def check_env_shapes(ds: OfflineDataset) -> None:
     if ds.env_id is None:
         return
     check_mujoco_importable()
+    if ds.env_id.startswith("PointMaze"):
+        mazes.register()
     env = gym.make(ds.env_id)
-    o, a = env.observation_space.shape[0], env.action_space.shape[0]
+    space = env.observation_space
+    o = (space["observation"] if isinstance(space, gym.spaces.Dict) else space).shape[0]
+    a = env.action_space.shape[0]
     env.close()
     if ds.obs_dim != o or ds.act_dim != a:
         raise ValueError(f"dataset {ds.name!r} has observations of size {ds.obs_dim} and actions of size "

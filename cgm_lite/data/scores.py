@@ -39,6 +39,16 @@ def env_family(name: str) -> str:
     raise ValueError(f"unknown environment {name!r}; known families: {sorted(REF_RETURNS)}")
 
 
+def has_reference(env: str) -> bool:
+    """Whether D4RL reference returns exist for ``env`` (our PointMaze datasets have none: their test start
+    and goal are not D4RL's, so its maze2d references would not fit)."""
+    try:
+        env_family(env)
+        return True
+    except ValueError:
+        return False
+
+
 def normalized_score(env: str, returns):
     """D4RL-normalised score of raw episode return(s): 0 = random policy, 100 = D4RL's expert.
 
