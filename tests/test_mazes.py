@@ -84,9 +84,52 @@ def test_load_dataset_caches_and_validates_a_maze(tmp_path):
     ds = load_dataset("pointmaze-umaze", size=1200, cache_dir=tmp_path, progress=False)
     assert (len(ds), ds.obs_dim, ds.act_dim, ds.env_id) == (1200, 4, 2, "PointMaze_UMaze-v3")
     assert ds.meta["test_start_cell"] == [1, 1] and ds.meta["test_goal_cell"] == [3, 1]
-    assert "normalized_mean" not in ds.summary()  # no D4RL reference for our mazes
+    assert "normalized_mean" in ds.summary()  # on our references (data/mazes.json)
     again = load_dataset("pointmaze-umaze", size=1200, cache_dir=tmp_path, progress=False)
     np.testing.assert_array_equal(again.observations, ds.observations)
     dense = load_dataset("pointmaze-umaze-dense", size=1200, cache_dir=tmp_path, progress=False)
     np.testing.assert_array_equal(dense.observations, ds.observations)
     assert dense.rewards.min() > 0
+
+
+def test_the_references_are_what_the_planner_and_random_actions_score():
+    """data/mazes.json (scripts/maze_references.py) against a fresh measurement with the same seeds."""
+    from cgm_lite.data.scores import maze_references, normalized_score
+    refs = maze_references()
+    assert set(refs) == set(mazes.MAZE_ENVS.values())
+    fresh = mazes.planner_returns("PointMaze_UMaze-v3", episodes=10, seed=0)
+    assert refs["PointMaze_UMaze-v3"] == (fresh["random"], fresh["planner"])
+    assert fresh["planner"] > 100 and fresh["random"] < fresh["planner"] / 10  # the planner reaches the goal
+    assert normalized_score("PointMaze_UMaze-v3", fresh["planner"]) == pytest.approx(100.0)
+
+
+def test_the_maze_test_env_starts_and_ends_where_the_card_says():
+    env = mazes.MazeTestEnv("PointMaze_UMaze-v3")
+    s, _ = env.reset(seed=0)
+    maze = env.unwrapped.maze
+    assert s.shape == (4,) and tuple(int(v) for v in maze.cell_xy_to_rowcol(s[:2])) == (1, 1)
+    np.testing.assert_allclose(env.unwrapped.goal, maze.cell_rowcol_to_xy(np.array((3, 1))))
+    steps = 0
+    done = False
+    while not done:
+        s, r, term, trunc, _ = env.step(np.zeros(2, np.float32))
+        steps, done = steps + 1, term or trunc
+    assert steps == 300 and r == 0.0  # standing still: never at the goal, the episode ends at its limit
+    with pytest.raises(ValueError, match="unknown PointMaze env 'Hopper-v5'"):
+        mazes.MazeTestEnv("Hopper-v5")
+
+
+def test_an_agent_is_evaluated_in_the_maze_test(tmp_path):
+    """bc trained a few updates on a small maze dataset: evaluate() runs the maze test (normalised on our
+    references)."""
+    from cgm_lite.config import preset
+    from cgm_lite.experiments.pipeline import load_agent, train_agent
+    from cgm_lite.experiments.rollout import evaluate
+    ds = load_dataset("pointmaze-umaze", size=1200, cache_dir=tmp_path, progress=False)
+    train_agent(ds, "bc", preset("lesson", "bc").override({"train": {"steps": 5}}), out_dir=tmp_path / "bc",
+                progress=False)
+    res = evaluate(load_agent(tmp_path / "bc" / "checkpoint.pt"), episodes=2, seed=0)
+    from cgm_lite.data.scores import maze_references
+    lo, hi = maze_references()["PointMaze_UMaze-v3"]
+    assert res.lengths.tolist() == [300, 300]
+    np.testing.assert_allclose(res.normalized, 100 * (res.returns - lo) / (hi - lo))

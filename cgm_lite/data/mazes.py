@@ -142,3 +142,63 @@ def generate_pointmaze(level: str, size: int, seed: int = 0, reward: str = "spar
               for k, v in out.items()}
     arrays["goals_reached"] = np.int64(goals_reached)
     return arrays
+
+
+LEVEL_OF = {env_id: level for level, env_id in MAZE_ENVS.items()}
+
+
+class MazeTestEnv(gym.Wrapper):
+    """The test of a PointMaze dataset: every episode starts in the test start cell (PointMaze's own
+    position noise) and must reach the fixed test goal (the centre of the test goal cell, as the data's
+    reward); observations are the point's state (4,), rewards the sparse ones of the data, episodes last
+    ``EPISODE_STEPS`` and do not end at the goal (D4RL's maze2d evaluation). ``info["success"]``: within
+    0.45 m of the goal."""
+
+    def __init__(self, env_id: str):
+        if env_id not in LEVEL_OF:
+            raise ValueError(f"unknown PointMaze env {env_id!r}; valid: {', '.join(LEVEL_OF)}")
+        register()
+        env = gym.make(env_id, continuing_task=True, reset_target=False,
+                       max_episode_steps=EPISODE_STEPS[LEVEL_OF[env_id]])
+        super().__init__(env)
+        self.observation_space = env.observation_space["observation"]
+        maze = env.unwrapped.maze
+        self.start_cell, self.goal_cell = test_cells(maze.maze_map)
+        self.goal_xy = maze.cell_rowcol_to_xy(np.array(self.goal_cell))
+
+    def reset(self, *, seed=None, options=None):
+        obs, info = self.env.reset(seed=seed, options={"goal_cell": np.array(self.goal_cell),
+                                                       "reset_cell": np.array(self.start_cell)})
+        self.env.unwrapped.goal = self.goal_xy.copy()  # the cell's centre, without PointMaze's goal noise
+        self.env.unwrapped.update_target_site_pos()
+        return obs["observation"], info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs["observation"], float(reward), terminated, truncated, info
+
+
+def planner_returns(env_id: str, episodes: int = 10, seed: int = 0) -> dict[str, float]:
+    """Reference returns of a maze's test for normalised scores, measured here (D4RL's definition:
+    0 = a random policy, 100 = the expert): uniform random actions, and the planner + controller of the
+    data without noise, from the test start (reset seeds ``seed``, ``seed + 1``, ...)."""
+    env = MazeTestEnv(env_id)
+    maze = env.unwrapped.maze
+    dist = bfs_distances(maze.maze_map, env.goal_cell)
+    rng, out = np.random.default_rng(seed), {"random": [], "planner": []}
+    for kind in out:
+        for k in range(episodes):
+            s, _ = env.reset(seed=seed + k)
+            total, done = 0.0, False
+            while not done:
+                if kind == "random":
+                    a = rng.uniform(-1, 1, 2).astype(np.float32)
+                else:
+                    here = tuple(int(v) for v in maze.cell_xy_to_rowcol(s[:2]))
+                    step = next_cell(dist, here)
+                    a = pd_action(s[:2], s[2:], env.goal_xy if step == here else maze.cell_rowcol_to_xy(np.array(step)))
+                s, r, term, trunc, _ = env.step(a)
+                total, done = total + r, term or trunc
+            out[kind].append(total)
+    env.close()
+    return {k: float(np.mean(v)) for k, v in out.items()}

@@ -7,8 +7,13 @@ our datasets are regenerated with the -v5 envs (see README), so comparisons are 
 from __future__ import annotations
 
 import difflib
+import json
+from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
+
+MAZES_JSON = Path(__file__).resolve().parents[2] / "data" / "mazes.json"
 
 REF_RETURNS: dict[str, tuple[float, float]] = {
     # env family: (random return, expert return)
@@ -25,8 +30,20 @@ REF_RETURNS: dict[str, tuple[float, float]] = {
 _GYM_IDS = {"Hopper": "hopper", "HalfCheetah": "halfcheetah", "Walker2d": "walker2d", "Ant": "ant"}
 
 
+@lru_cache(maxsize=1)
+def maze_references() -> dict[str, tuple[float, float]]:
+    """(random, planner) returns of our PointMaze tests, measured by scripts/maze_references.py
+    (data/mazes.json): D4RL's maze2d references do not fit them (other start and goal cells)."""
+    if not MAZES_JSON.exists():
+        return {}
+    refs = json.loads(MAZES_JSON.read_text())["references"]
+    return {env_id: (r["random"], r["planner"]) for env_id, r in refs.items()}
+
+
 def env_family(name: str) -> str:
     """'Hopper-v5' -> 'hopper'; 'hopper-medium-replay' -> 'hopper'; 'antmaze-umaze-v2' -> 'antmaze'."""
+    if name in maze_references():
+        return name
     base = name.split("-")[0]
     if base in _GYM_IDS:
         return _GYM_IDS[base]
@@ -40,8 +57,7 @@ def env_family(name: str) -> str:
 
 
 def has_reference(env: str) -> bool:
-    """Whether D4RL reference returns exist for ``env`` (our PointMaze datasets have none: their test start
-    and goal are not D4RL's, so its maze2d references would not fit)."""
+    """Whether reference returns exist for ``env``: D4RL's, or ours for the PointMaze tests."""
     try:
         env_family(env)
         return True
@@ -62,7 +78,7 @@ def normalized_score(env: str, returns):
             close = difflib.get_close_matches(env, list(REF_RETURNS), n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise ValueError(f"unknown env {env!r}{hint}; known: {sorted(REF_RETURNS)}") from None
-    lo, hi = REF_RETURNS[env]
+    lo, hi = REF_RETURNS[env] if env in REF_RETURNS else maze_references()[env]
     r = np.asarray(returns, dtype=np.float64)
     if not np.all(np.isfinite(r)):
         raise ValueError("returns contain NaN or inf")

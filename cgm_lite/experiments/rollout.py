@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from cgm_lite.agents.registry import algo_spec
+from cgm_lite.data import mazes
 from cgm_lite.data.normalizer import ObsNormalizer
 from cgm_lite.data.scores import normalized_score
 from cgm_lite.glbackend import check_mujoco_importable
@@ -62,6 +63,12 @@ class EvalResult:
                 "normalized_std": float(self.normalized.std()), "length_mean": float(self.lengths.mean())}
 
 
+def make_env(env_id: str) -> gym.Env:
+    """The env an agent is tested in: Gymnasium's MuJoCo env, or the test of a PointMaze dataset
+    (:class:`cgm_lite.data.mazes.MazeTestEnv`: fixed start and goal, the point's state as observation)."""
+    return mazes.MazeTestEnv(env_id) if env_id in mazes.LEVEL_OF else gym.make(env_id)
+
+
 @torch.inference_mode()
 def act(agent: Agent, states, actions, conds, t: int) -> np.ndarray:
     """a_t for a batch of E episodes that are all at step t, from their histories (E, >=t+1, ...)."""
@@ -91,7 +98,7 @@ def act(agent: Agent, states, actions, conds, t: int) -> np.ndarray:
 def _run(agent: Agent, seeds: list[int], max_steps: int, record_states: bool):
     """Episodes with the given reset seeds, all advancing in lockstep."""
     check_mujoco_importable()
-    envs = [gym.make(agent.env_id) for _ in seeds]
+    envs = [make_env(agent.env_id) for _ in seeds]
     obs_dim, act_dim = envs[0].observation_space.shape[0], envs[0].action_space.shape[0]
     if agent.normalizer.obs_dim != obs_dim:
         raise ValueError(f"the agent takes observations of size {agent.normalizer.obs_dim}, "
