@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # NBVAL_IGNORE_OUTPUT and stderr, see conftest.py at the top), two workers.
 PYTEST_ARGS ?= -n 2 --dist loadfile
 
-.PHONY: setup lab test notebooks doctor clean-cache
+.PHONY: setup lab test notebooks student doctor clean-cache
 setup:
 	@bash scripts/bootstrap.sh
 
@@ -19,6 +19,10 @@ test: setup
 # Re-execute every notebook in place (what you commit; CI repeats this run under nbval).
 notebooks: setup
 	cd notebooks && for nb in [0-9]*.ipynb; do echo "== $$nb"; ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace --ExecutePreprocessor.timeout=600 "$$nb" || exit 1; done
+
+# The student edition: solutions (nbgrader markers) replaced by nbgrader's stub, outputs cleared.
+student: setup
+	$(PY) scripts/make_student.py
 
 doctor: setup
 	$(PY) -m cgm_lite doctor

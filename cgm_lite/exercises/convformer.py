@@ -5,6 +5,7 @@ import numpy as np
 import torch
 
 from cgm_lite.mdi.convformer import ConvFormerBlock
+from cgm_lite.exercises.answers import call
 
 
 @torch.no_grad()
@@ -32,7 +33,7 @@ def check_receptive_field(fn) -> None:
 
     The current step counts as one of them."""
     cases = [(2, 1), (3, 2), (6, 1), (4, 3), (6, 2)]
-    got = {c: fn(*c) for c in cases}
+    got = {c: call(fn, *c) for c in cases}
     wrong = [c for c in cases if got[c] != measured_receptive_field(*c)]
     if wrong:
         # the likely mistakes, each a formula; the one that explains every answer is named

@@ -5,6 +5,7 @@ import numpy as np
 import torch
 
 from cgm_lite.mdi.cgm import action_loss
+from cgm_lite.exercises.answers import call
 
 
 def check_action_loss(fn) -> None:
@@ -15,7 +16,7 @@ def check_action_loss(fn) -> None:
         mask = torch.rand(B, K, generator=g) > 0.4
         mask[:, -1] = True
         expected = float(action_loss(pred, target, mask))
-        got = float(fn(pred, target, mask))
+        got = float(call(fn, pred, target, mask))
         if not np.isclose(got, expected, rtol=1e-5):
             raise AssertionError(f"for shapes ({B}, {K}, {A}) the loss is {expected:.5f}, yours {got:.5f}. "
                                  "Average the squared error over action dimensions, then over real tokens "

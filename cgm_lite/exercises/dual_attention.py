@@ -5,6 +5,7 @@ import numpy as np
 import torch
 
 from cgm_lite.mdi.dual_attention import DualTransformerBlock
+from cgm_lite.exercises.answers import call
 
 
 @torch.no_grad()
@@ -35,7 +36,7 @@ def check_dual_rule(fn) -> None:
     Columns are the keys s1, a1, ..., sn, an; row t is query t."""
     for n in (1, 3, 5):
         want_s, want_a = measured_dual_dependencies(n)
-        got = fn(n)
+        got = call(fn, n)
         if not (isinstance(got, tuple) and len(got) == 2):
             raise AssertionError("return a pair (state_allowed, action_allowed)")
         got_s, got_a = (np.asarray(g, dtype=bool) for g in got)

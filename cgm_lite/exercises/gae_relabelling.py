@@ -21,6 +21,7 @@ import numpy as np
 from cgm_lite.advantage.gae import gae
 from cgm_lite.advantage.value import tabular_expectile_values
 from cgm_lite.data.dataset import OfflineDataset
+from cgm_lite.exercises.answers import resolve
 
 # ----------------------------------------------------------------------------- the toy
 
@@ -114,6 +115,7 @@ def check_stitching_lambda(answer: float, sigma: float = 0.99, gamma: float = 0.
     """Accepts lambda* to the 3 decimals the notebook rounds to; names the likely mistakes: a bisection
     that never moved (an end of [0, 1]), values of sigma = 0.5 (the behaviour's value) instead of 0.99,
     and gamma = 1."""
+    answer = resolve(answer)
     expected = stitching_lambda(sigma=sigma, gamma=gamma)
     if not abs(answer - expected) <= 1e-3:
         near = lambda x: abs(answer - x) <= 1e-3  # noqa: E731

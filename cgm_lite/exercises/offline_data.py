@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from cgm_lite.data.dataset import OfflineDataset
+from cgm_lite.exercises.answers import resolve
 
 
 def timeout_share(ds: OfflineDataset) -> float:
@@ -17,7 +18,9 @@ def timeout_share(ds: OfflineDataset) -> float:
     return float(ds.timeouts[ends].sum() / ends.sum())
 
 
-def check_timeout_share(ds: OfflineDataset, answer: float) -> None:
+def check_timeout_share(ds: OfflineDataset, answer) -> None:
+    """``answer``: the share, or a function of the dataset that returns it."""
+    answer = float(resolve(answer, ds))
     expected = timeout_share(ds)
     close = lambda x: abs(answer - x) <= 5e-5  # noqa: E731  (4 printed decimals)
     if close(expected):

@@ -11,6 +11,7 @@ import gymnasium as gym
 import numpy as np
 
 from cgm_lite.experiments.rollout import Agent, act
+from cgm_lite.exercises.answers import resolve
 
 
 def return_to_go_sequence(target: float, rewards) -> np.ndarray:
@@ -42,8 +43,9 @@ def replay_rewards(agent: Agent, target: float, steps: int, seed: int = 0) -> np
 
 
 def check_return_to_go(agent: Agent, answer, target: float = 3600.0, seed: int = 0) -> None:
-    """``answer``: the R_1..R_T your loop fed ``agent`` from ``env.reset(seed=seed)``."""
-    answer = np.asarray(answer, dtype=np.float64)
+    """``answer``: the R_1..R_T your loop fed ``agent`` from ``env.reset(seed=seed)`` (or the function that
+    runs the loop and returns them)."""
+    answer = np.asarray(resolve(answer), dtype=np.float64)
     if answer.ndim != 1 or len(answer) == 0:
         raise AssertionError(f"one value per step: give R_1..R_T as a 1-D sequence, got shape {answer.shape}")
     rewards = replay_rewards(agent, target, len(answer), seed)

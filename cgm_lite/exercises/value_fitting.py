@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 
+from cgm_lite.exercises.answers import resolve
+
 
 def polyak_steps(tau: float = 5e-3, fraction: float = 0.9) -> int:
     """Updates until a Polyak target has covered ``fraction`` of the way to a frozen online network:
@@ -14,7 +16,9 @@ def polyak_steps(tau: float = 5e-3, fraction: float = 0.9) -> int:
     return math.ceil(math.log(1 - fraction) / math.log(1 - tau))
 
 
-def check_polyak_steps(answer: int, tau: float = 5e-3, fraction: float = 0.9) -> None:
+def check_polyak_steps(answer, tau: float = 5e-3, fraction: float = 0.9) -> None:
+    """``answer``: the number of updates, or a function that returns it."""
+    answer = resolve(answer)
     expected = polyak_steps(tau, fraction)
     if answer == expected:
         print(f"Correct: {expected} updates. With tau = {tau} the target averages the online network over "

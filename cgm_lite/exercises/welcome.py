@@ -8,6 +8,8 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
+from cgm_lite.exercises.answers import resolve
+
 EPISODES = 20
 
 
@@ -28,7 +30,9 @@ def random_survival(episodes: int = EPISODES, env_id: str = "Hopper-v5") -> floa
     return float(np.mean(lengths))
 
 
-def check_random_survival(answer: float) -> None:
+def check_random_survival(answer) -> None:
+    """``answer``: the mean episode length, or a function that returns it."""
+    answer = resolve(answer)
     expected = random_survival()
     if np.isclose(answer, expected, atol=5e-3):  # the notebook prints the mean with two decimals
         print(f"Correct: random torques keep the hopper up for {expected:.1f} steps on average.")
