@@ -11,6 +11,7 @@ setup:
 
 # Bound to 127.0.0.1 only; --allow-root only when run as root (containers, CI-like machines)
 lab: setup
+	$(VENV)/bin/jupyter trust notebooks/*.ipynb  # the committed outputs (3-D views, HTML) show before a run
 	$(VENV)/bin/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 test: setup

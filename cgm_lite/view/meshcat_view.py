@@ -296,10 +296,11 @@ def export_html(model, qpos, path: str | Path, fps: float = 50.0, track_body: in
     return path
 
 
-def show(path: str | Path, height: int = 400, embed: bool = True):
+def show(path: str | Path, height: int = 600, embed: bool = True):
     """Display an exported scene in a notebook. ``embed=True`` copies the page into the notebook
     (an iframe ``srcdoc``: works offline and in saved notebooks, ~0.9 MB each); ``embed=False``
-    links the file (an ``IFrame``; the path must be servable relative to the notebook)."""
+    links the file (an ``IFrame``; the path must be servable relative to the notebook). 600 px: tall
+    enough for meshcat's open controls panel."""
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"path must be an exported scene file, {path} does not exist")
