@@ -147,8 +147,11 @@ def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     results = tmp_path / "results" / "tiny"
     # 1. interrupt (Ctrl-C) once the first result is written
+    # started with SIGINT ignored, as a pytest-xdist worker or a background job passes it on: the grid must
+    # still stop on Ctrl-C
     p = subprocess.Popen(grid_cmd(tmp_path, "--max-concurrent", "2"), stdout=subprocess.PIPE,
-                         stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
+                         stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     deadline = time.time() + 240
     while time.time() < deadline and not list(results.glob("*__seed*.json")) and p.poll() is None:
         time.sleep(0.2)

@@ -31,6 +31,7 @@ import io
 import json
 import os
 import platform
+import signal
 import socket
 import statistics
 import sys
@@ -306,6 +307,12 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
         temp = Path(ray_temp) if ray_temp else ROOT / "cache" / "ray"
         temp.mkdir(parents=True, exist_ok=True)
         ray.init(num_cpus=slots, _temp_dir=str(temp.resolve()), **init)
+    # Ctrl-C and kill (SIGTERM) both stop the grid cleanly: the running trials keep their last checkpoint.
+    # SIGINT is set explicitly because a process started in the background by a script inherits it ignored;
+    # SIGTERM after ray.init, which installs its own handler.
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
     remote = ray.remote(num_cpus=1, max_calls=1)(run_trial)  # a fresh process per trial
     pending, running, durations, failed, ran = {}, {}, [], [], 0
     queue = list(todo)
@@ -338,7 +345,13 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
         raise
     finally:
         ray.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return {"done": len(all_trials) - len(failed), "ran": ran, "failed": failed}
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> tuple[str, list[dict]]:
