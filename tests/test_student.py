@@ -54,15 +54,20 @@ def test_every_exercise_has_its_solution_marked(path):
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
-def test_the_checker_rejects_the_blank_answer(path):
-    """Run the student notebook up to its exercise: the checker says the answer is not written yet."""
+def test_the_checker_rejects_the_blank_answer(path, tmp_path):
+    """Run the student notebook up to its exercise: the checker says the answer is not written yet.
+
+    The kernel talks over Unix sockets in tmp_path (IPC), not TCP ports: two kernels started at once by
+    the two test workers can otherwise be handed the same free port, and the client then waits for
+    replies that went to the other kernel (seen here: 10-minute stalls under `make test`)."""
+    import nbformat
+    from jupyter_client.manager import KernelManager
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
-    import nbformat
     nb = nbformat.reads(json.dumps(make_student.student_notebook(json.loads(path.read_text()))[0]), as_version=4)
     i = exercise_cell(nb)
-    client = NotebookClient(nb, timeout=600, kernel_name="python3",
-                            resources={"metadata": {"path": str(ROOT / "notebooks")}})
+    km = KernelManager(kernel_name="python3", transport="ipc", ip=str(tmp_path / "kernel"))
+    client = NotebookClient(nb, km=km, timeout=600, resources={"metadata": {"path": str(ROOT / "notebooks")}})
     with client.setup_kernel():
         for k in range(i):
             client.execute_cell(nb.cells[k], k)
