@@ -132,12 +132,23 @@ def grid_cmd(tmp_path, *extra):
             "--cache", str(tmp_path / "cache"), *extra]
 
 
-def ray_processes(temp: Path, wait: float = 15.0) -> list[str]:
-    """Ray processes of this checkout still running (exited ones, <defunct>, are waited for only)."""
+def ray_pids() -> set[int]:
+    out = subprocess.run(["pgrep", "-af", "raylet|gcs_server|ray::"], capture_output=True, text=True).stdout
+    return {int(ln.split()[0]) for ln in out.splitlines() if "<defunct>" not in ln and "pgrep" not in ln}
+
+
+def ray_processes(before: set[int], wait: float = 15.0) -> list[int]:
+    """Ray processes started since ``before`` and still running (another grid on the machine is not ours;
+    exited ones, <defunct>, are waited for only)."""
+    def parent(pid):
+        try:
+            return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            return -1
+
     deadline = time.time() + wait
-    while True:
-        out = subprocess.run(["pgrep", "-af", "raylet|gcs_server|ray::"], capture_output=True, text=True).stdout
-        left = [ln for ln in out.splitlines() if (str(temp) in ln or "ray::" in ln) and "<defunct>" not in ln]
+    while True:  # a worker started meanwhile by a raylet that was already running is not ours either
+        left = sorted(pid for pid in ray_pids() - before if parent(pid) not in before)
         if not left or time.time() > deadline:
             return left
         time.sleep(0.5)
@@ -146,6 +157,7 @@ def ray_processes(temp: Path, wait: float = 15.0) -> list[str]:
 def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
     env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
     results = tmp_path / "results" / "tiny"
+    before = ray_pids()
     # 1. interrupt (Ctrl-C) once the first result is written
     # started with SIGINT ignored, as a pytest-xdist worker or a background job passes it on: the grid must
     # still stop on Ctrl-C
@@ -161,7 +173,7 @@ def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
     first = {f.name: (f.stat().st_mtime_ns, f.read_text()) for f in results.glob("*__seed*.json")}
     assert 1 <= len(first) < 4, out1
     assert "interrupted" in out1
-    assert not ray_processes(ROOT / "cache" / "ray"), "Ray processes left after Ctrl-C"
+    assert not ray_processes(before), "Ray processes left after Ctrl-C"
     # 2. the same command finishes only what is missing
     out2 = subprocess.run(grid_cmd(tmp_path), capture_output=True, text=True, env=env, cwd=ROOT, timeout=240)
     assert out2.returncode == 0, out2.stdout + out2.stderr
@@ -175,7 +187,7 @@ def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
         assert r["updates"] == 50 and r["curve"][-1]["step"] == 50 and len(r["curve"]) == 1
         assert r["score"]["normalized_mean"] == r["curve"][-1]["normalized_mean"]
         assert set(r["versions"]) >= {"cgm_lite", "torch", "mujoco"} and len(r["dataset_fingerprint"]) == 12
-    assert not ray_processes(ROOT / "cache" / "ray"), "Ray processes left after the grid"
+    assert not ray_processes(before), "Ray processes left after the grid"
     # 3. the table
     res = subprocess.run([sys.executable, "-m", "cgm_lite", "results", str(TINY), "--results",
                           str(tmp_path / "results")], capture_output=True, text=True, env=env, cwd=ROOT)
