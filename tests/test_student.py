@@ -34,10 +34,9 @@ def test_unbalanced_markers_are_refused(src, message):
 
 
 def exercise_cell(nb: dict) -> int:
-    cells = [i for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code" and "check_" in "".join(c["source"])
-             and "import" not in "".join(c["source"]).split("check_")[-1][:0] and "(" in "".join(c["source"])]
-    calls = [i for i in cells if any(line.lstrip().startswith(("check_", "exercise.check_"))
-                                     for line in "".join(nb["cells"][i]["source"]).splitlines())]
+    """The one code cell that calls a checker (a line starting with check_ or exercise.check_)."""
+    calls = [i for i, c in enumerate(nb["cells"]) if c["cell_type"] == "code"
+             and any(line.lstrip().startswith(("check_", "exercise.check_")) for line in "".join(c["source"]).splitlines())]
     assert len(calls) == 1, calls
     return calls[0]
 
