@@ -67,6 +67,35 @@ def test_trials_cross_datasets_algos_variants_seeds():
     assert all(i.endswith("seed1") for i in ids[6:])
 
 
+def test_only_selects_a_part_of_the_grid_in_grid_order():
+    s = spec(datasets=["hopper-medium-replay", "walker2d-medium"], algos=["cgm", "dt"], variants=["full", "a"],
+             seeds=[0, 1])
+    only = G.parse_only(["dataset=walker2d-medium", "algo=cgm", "seed=1,0"])
+    assert only == {"dataset": ["walker2d-medium"], "algo": ["cgm"], "seed": ["1", "0"]}
+    # written out by hand: walker2d-medium's cgm trials (both variants), seed 0 before seed 1
+    assert [t.id for t in G.select(s, only)] == [
+        "walker2d-medium__cgm__seed0", "walker2d-medium__cgm-a__seed0",
+        "walker2d-medium__cgm__seed1", "walker2d-medium__cgm-a__seed1"]
+    assert [t.id for t in G.select(s, {"variant": ["a"]})] == [
+        "hopper-medium-replay__cgm-a__seed0", "walker2d-medium__cgm-a__seed0",
+        "hopper-medium-replay__cgm-a__seed1", "walker2d-medium__cgm-a__seed1"]
+    assert len(G.select(s, None)) == 12
+
+
+@pytest.mark.parametrize("items, message", [
+    (["dataset"], r"--only takes KEY=VALUE\[,VALUE...\] \(keys: dataset, algo, variant, seed\), got 'dataset'"),
+    (["algo="], r"--only takes KEY=VALUE"),
+    (["env=hopper"], r"--only: unknown key 'env'; valid keys: dataset, algo, variant, seed"),
+    (["algo=iql"], r"--only algo: 'iql' is not in the spec; the spec's values: cgm, dt"),
+    (["seed=one"], r"--only seed: seeds are integers, got \['one'\]"),
+    (["seed=5"], r"--only seed: 5 is not in the spec; the spec's values: 0, 1"),
+])
+def test_a_bad_only_names_what_is_wrong_and_what_is_allowed(items, message):
+    s = spec(algos=["cgm", "dt"], seeds=[0, 1])
+    with pytest.raises(ValueError, match=message):
+        G.select(s, G.parse_only(items))
+
+
 def test_trial_config_is_the_recipe_with_the_spec_on_top():
     s = spec(algos=["cgm", "bc"], variants=["full", "c"], overrides={"train": {"lr": 5e-4}}, updates=1234)
     by_id = {t.id: G.trial_config(s, t) for t in G.trials(s)}

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cgm_lite.experiments.grid import CACHE_ROOT, RESULTS_ROOT, aggregate, load_spec, run_grid
+from cgm_lite.experiments.grid import CACHE_ROOT, RESULTS_ROOT, aggregate, load_spec, parse_only, run_grid, select
 
 
 def add_arguments(command: str, parser) -> None:
@@ -16,6 +16,9 @@ def add_arguments(command: str, parser) -> None:
         parser.add_argument("--max-concurrent", type=int, default=None,
                             help="trials at once on the local Ray (default: one per core)")
         parser.add_argument("--cache", type=Path, default=CACHE_ROOT, help="where the trials' checkpoints go")
+        parser.add_argument("--only", action="append", metavar="KEY=V1,V2",
+                            help="run only part of the grid, e.g. --only dataset=walker2d-medium-replay "
+                                 "--only algo=cgm,dt (keys: dataset, algo, variant, seed); repeatable")
         parser.set_defaults(func=_grid)
     else:
         parser.set_defaults(func=_results)
@@ -23,7 +26,10 @@ def add_arguments(command: str, parser) -> None:
 
 def _grid(args) -> int:
     spec = load_spec(args.spec)
-    out = run_grid(spec, args.results, args.cache, address=args.address, max_concurrent=args.max_concurrent)
+    only = parse_only(args.only)
+    select(spec, only)  # a bad --only is refused before Ray starts
+    out = run_grid(spec, args.results, args.cache, address=args.address, max_concurrent=args.max_concurrent,
+                   only=only)
     print(aggregate(spec, args.results)[0])
     if out["failed"]:
         print(f"[grid] {len(out['failed'])} trial(s) failed: {', '.join(out['failed'])}")

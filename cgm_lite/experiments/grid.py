@@ -157,6 +157,42 @@ def trials(spec: GridSpec) -> list[Trial]:
             for variant in (spec.variants if algo in CGM_ALGOS else (FULL,))]
 
 
+SELECT_KEYS = ("dataset", "algo", "variant", "seed")  # what ``--only`` can pick a part of the grid by
+
+
+def select(spec: GridSpec, only: dict | None) -> list[Trial]:
+    """The trials of ``spec`` whose fields are in ``only`` ({"dataset": [...], "seed": [...]} ...), in grid
+    order; ``None`` or ``{}`` is the whole grid. A key or value the spec does not have is refused, naming it
+    and listing what the spec allows (a part of the grid, never a trial outside it)."""
+    chosen = trials(spec)
+    allowed = {"dataset": spec.datasets, "algo": spec.algos, "variant": spec.variants, "seed": spec.seeds}
+    for key, values in (only or {}).items():
+        if key not in allowed:
+            raise ValueError(f"--only: unknown key {key!r}; valid keys: {', '.join(SELECT_KEYS)}")
+        if key == "seed":
+            try:
+                values = [int(v) for v in values]
+            except ValueError:
+                raise ValueError(f"--only seed: seeds are integers, got {values!r}") from None
+        for v in values:
+            if v not in allowed[key]:
+                raise ValueError(f"--only {key}: {v!r} is not in the spec; the spec's values: "
+                                 f"{', '.join(map(str, allowed[key]))}")
+        chosen = [t for t in chosen if getattr(t, key) in values]
+    return chosen
+
+
+def parse_only(items: list[str] | None) -> dict:
+    """``["dataset=a,b", "seed=0"]`` (the ``--only`` options) -> {"dataset": ["a", "b"], "seed": ["0"]}."""
+    only: dict = {}
+    for item in items or []:
+        key, sep, values = item.partition("=")
+        if not sep or not key.strip() or not values.strip():
+            raise ValueError(f"--only takes KEY=VALUE[,VALUE...] (keys: {', '.join(SELECT_KEYS)}), got {item!r}")
+        only.setdefault(key.strip(), []).extend(v.strip() for v in values.split(",") if v.strip())
+    return only
+
+
 def trial_config(spec: GridSpec, trial: Trial) -> RunConfig:
     """The preset with the algo's recipe, the spec's overrides, its length and the trial's ablation."""
     cfg = preset(spec.preset, trial.algo).override(spec.overrides)
@@ -272,17 +308,20 @@ def _status(done: int, running: list[str], left: int, durations: list[float], sl
 
 def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: str | Path = CACHE_ROOT,
              address: str | None = None, max_concurrent: int | None = None, ray_temp: str | Path | None = None,
-             heartbeat: float = 60.0) -> dict:
-    """Run every trial of ``spec`` that has no result yet on Ray; returns {"done", "ran", "failed"}."""
+             heartbeat: float = 60.0, only: dict | None = None) -> dict:
+    """Run every trial of ``spec`` (or of the part ``only`` selects, see :func:`select`) that has no result
+    yet on Ray; returns {"done", "ran", "failed"} over those trials."""
     import ray
 
     results_dir, cache_dir = Path(results_root) / spec.name, Path(cache_root) / spec.name
     check_spec_unchanged(spec, results_dir)
     if address:
         check_address(address)
-    all_trials = trials(spec)
+    all_trials = select(spec, only)
     todo = [t for t in all_trials if read_result(results_dir / f"{t.id}.json") is None]
-    print(f"[grid] {spec.name}: {len(all_trials)} trials, {len(all_trials) - len(todo)} done, "
+    part = " ".join(f"{k}={','.join(map(str, v))}" for k, v in (only or {}).items())
+    part = f" (the part {part})" if part else ""
+    print(f"[grid] {spec.name}{part}: {len(all_trials)} trials, {len(all_trials) - len(todo)} done, "
           f"{len(todo)} to run", flush=True)
     results_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(results_dir / "spec.json", spec.to_dict())
