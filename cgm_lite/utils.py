@@ -125,8 +125,132 @@ class LineProgress:
         pass
 
 
+class StagedProgress:
+    """One progress display over the stages of a run, with the time left over all of them.
+
+    ``stages``: ``[(name, opened_by, estimated_seconds), ...]`` in order; ``opened_by`` is the start of the
+    ``desc`` of the progress bar that does the stage's work ("fit V", "training"), or ``None`` for a stage
+    without one (it is started with :meth:`start`). While the display is active (``with`` block),
+    :func:`progress_bar` returns parts of it instead of bars of their own. A stage is finished when a later
+    one starts; a stage that is skipped (a cached dataset, a kept advantage stage) takes no time.
+
+    Time left = the running stage's (from its own measured rate) + the estimates of the stages still to
+    come, scaled by how much faster or slower than estimated the finished stages of ``calibrate_from``
+    estimated seconds or more ran on this machine (short stages say little about long ones: model set-up,
+    imports). On a terminal one line is redrawn; in a log file or CI a line is written every ``every``
+    percent."""
+
+    def __init__(self, stages: list[tuple[str, str | None, float]], every: float = 5.0, file=None,
+                 tty: bool | None = None, calibrate_from: float = 30.0):
+        self.calibrate_from = calibrate_from
+        self.names = [s[0] for s in stages]
+        self.opened_by = {s[0]: s[1] for s in stages}
+        self.estimate = {s[0]: max(float(s[2]), 0.0) for s in stages}
+        self.actual: dict[str, float] = {}
+        self.file = file or sys.stderr
+        self.tty = self.file.isatty() if tty is None else tty
+        self.every, self.t0, self.current, self.started = every, time.time(), None, time.time()
+        self.part_n, self.part_total, self.part_t0, self.part_n0, self.desc = 0, 0, 0.0, 0, ""
+        self._next, self._last_draw = every, 0.0
+
+    # -- stages
+    def start(self, name: str) -> None:
+        """Finish the stages before ``name`` (skipped ones take 0 s) and start it."""
+        if name not in self.estimate:
+            raise ValueError(f"unknown stage {name!r}; the stages: {', '.join(self.names)}")
+        now = time.time()
+        for earlier in self.names[:self.names.index(name)]:
+            if earlier not in self.actual:
+                self.actual[earlier] = now - self.started if earlier == self.current else 0.0
+        self.current, self.started, self.part_total, self.desc = name, now, 0, ""
+        if self.tty:
+            print(file=self.file)
+        self._draw(force=True)
+
+    def finish(self) -> None:
+        if self.current is not None and self.current not in self.actual:
+            self.actual[self.current] = time.time() - self.started
+        self.current = None
+        if self.tty:
+            print(file=self.file, flush=True)
+
+    # -- the estimate
+    def speed(self) -> float:
+        """Measured / estimated seconds over the finished stages estimated to take ``calibrate_from`` s or more."""
+        done = [n for n in self.actual if self.estimate[n] >= self.calibrate_from and self.actual[n] > 0]
+        est = sum(self.estimate[n] for n in done)
+        return sum(self.actual[n] for n in done) / est if est else 1.0
+
+    def seconds_left(self) -> float:
+        later = [n for n in self.names if n not in self.actual and n != self.current]
+        left = self.speed() * sum(self.estimate[n] for n in later)
+        if self.current is not None and self.current not in self.actual:
+            elapsed = time.time() - self.started
+            if self.part_total and self.part_n > self.part_n0:
+                rate = (self.part_n - self.part_n0) / max(time.time() - self.part_t0, 1e-9)
+                left += (self.part_total - self.part_n) / rate
+            else:
+                left += max(self.speed() * self.estimate[self.current] - elapsed, 0.0)
+        return left
+
+    def fraction(self) -> float:
+        spent = time.time() - self.t0
+        return spent / max(spent + self.seconds_left(), 1e-9)
+
+    # -- the display
+    def line(self) -> str:
+        i = self.names.index(self.current) + 1 if self.current else len(self.names)
+        part = f" {self.desc} {self.part_n}/{self.part_total}" if self.part_total else ""
+        return (f"[{i}/{len(self.names)} {self.current or 'done'}]{part} | all stages {100 * self.fraction():.0f}%,"
+                f" {self.seconds_left() / 60:.1f} min left")
+
+    def _draw(self, force: bool = False) -> None:
+        now = time.time()
+        if self.tty:
+            if force or now - self._last_draw >= 0.5:
+                print("\r" + self.line().ljust(100), end="", file=self.file, flush=True)
+                self._last_draw = now
+        elif force or 100 * self.fraction() >= self._next:
+            print(self.line(), file=self.file, flush=True)
+            self._next = (int(100 * self.fraction() / self.every) + 1) * self.every
+
+    # -- parts: what progress_bar returns while the display is active
+    def part(self, total: int, initial: int, desc: str) -> "StagedProgress":
+        stage = next((n for n in self.names if self.opened_by[n] and desc.startswith(self.opened_by[n])), None)
+        if stage is not None and stage != self.current:
+            self.start(stage)
+        self.part_total, self.part_n, self.part_n0, self.part_t0, self.desc = total, initial, initial, time.time(), desc
+        return self
+
+    def update(self, k: int = 1) -> None:
+        self.part_n += k
+        self._draw()
+
+    def set_postfix(self, **kw) -> None:
+        pass
+
+    def close(self) -> None:
+        self._draw(force=True)
+
+    def __enter__(self):
+        global _STAGED
+        _STAGED = self
+        return self
+
+    def __exit__(self, *exc):
+        global _STAGED
+        _STAGED = None
+        self.finish()
+
+
+_STAGED: StagedProgress | None = None  # the active StagedProgress, if any (see progress_bar)
+
+
 def progress_bar(total: int, initial: int = 0, desc: str = "", disable: bool = False):
-    """A tqdm bar on a terminal (or in a notebook); :class:`LineProgress` when stderr is a file or a pipe."""
+    """A tqdm bar on a terminal (or in a notebook); :class:`LineProgress` when stderr is a file or a pipe;
+    a part of the :class:`StagedProgress` display while one is active."""
+    if _STAGED is not None and not disable:
+        return _STAGED.part(total, initial, desc)
     if disable or sys.stderr.isatty() or "ipykernel" in sys.modules:
         return tqdm(total=total, initial=initial, desc=desc, disable=disable, mininterval=0.5)
     return LineProgress(total, initial, desc)

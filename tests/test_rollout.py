@@ -1,4 +1,6 @@
 """The test-time loop: what each algorithm is fed at step t, batched = sequential, agents round-trip."""
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -255,14 +257,19 @@ def test_pipeline_command_writes_summary_report_and_curve_then_resumes(tmp_path,
     argv = ["pipeline", "--dataset", "hopper-medium-replay", "--size", "3000", "--algo", "bc", "--steps", "20",
             "--eval-every", "10", "--episodes", "2", "--out", str(tmp_path)]
     assert cgm_lite.cli.main(argv) == 0
-    out = capsys.readouterr().out
-    assert [ln.split("]")[0] for ln in out.splitlines() if ln.startswith("[pipeline")] == \
-        ["[pipeline 1/4", "[pipeline 2/4", "[pipeline 3/4", "[pipeline 4/4"]
+    cap = capsys.readouterr()
+    # one display over the stages (stderr is not a terminal here: lines, not a redrawn bar)
+    shown = [ln.split("]")[0] + "]" for ln in cap.err.splitlines() if ln.startswith("[")]
+    assert sorted(set(shown), key=shown.index) == ["[1/4 dataset]", "[2/4 training]", "[3/4 evaluation]",
+                                                   "[4/4 report]"]
+    assert all(re.search(r"\| all stages \d+%, \d+\.\d min left$", ln) for ln in cap.err.splitlines()
+               if ln.startswith("["))
     summary = json.loads((tmp_path / "summary.json").read_text())
+    assert f"[pipeline] bc on hopper-medium-replay: normalised {summary['score']['normalized_mean']:.1f}" in cap.out
     ev = json.loads((tmp_path / "evaluation.json").read_text())
     assert summary["updates"] == 20 and [p["step"] for p in summary["curve"]] == [10, 20]
     assert summary["score"]["normalized_mean"] == ev["normalized_mean"] and summary["score"]["episodes"] == 2
-    assert [s["stage"] for s in summary["stages"]] == ["dataset", "training", "evaluation", "report"]
+    assert [s["stage"] for s in summary["stages"]] == ["dataset", "training", "evaluation"]
     report = (tmp_path / "report.md").read_text()
     assert f"{ev['normalized_mean']:.1f} +- {ev['normalized_std']:.1f}" in report and "| 20 |" in report
     assert (tmp_path / "curve.png").stat().st_size > 1000

@@ -165,3 +165,49 @@ def test_progress_bar_is_lines_in_a_log_and_tqdm_on_a_terminal(monkeypatch):
     bar = utils.progress_bar(50, 0, "fit")
     assert isinstance(bar, tqdm)
     bar.close()
+
+
+class Clock:
+    """A hand-moved time.time for the progress displays."""
+
+    def __init__(self):
+        self.t = 1000.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_staged_progress_time_left_by_hand(monkeypatch):
+    clock = Clock()
+    monkeypatch.setattr(utils.time, "time", clock)
+    buf = io.StringIO()
+    sp = utils.StagedProgress([("data", "generating", 0.0), ("fit", "fit V", 40.0), ("relabel", None, 5.0),
+                               ("train", "training", 100.0)], file=buf, tty=False)
+    with sp:
+        sp.start("data")
+        assert sp.seconds_left() == pytest.approx(145.0)  # nothing finished yet: the estimates
+        bar = utils.progress_bar(200, 0, "fit V (sigma=0.5)")  # a part of the display, opening "fit"
+        assert bar is sp and sp.current == "fit" and sp.actual == {"data": 0.0}
+        clock.t += 20.0
+        bar.update(100)  # 100 of 200 in 20 s: 20 s left in "fit", then 5 + 100 estimated
+        assert sp.seconds_left() == pytest.approx(20.0 + 105.0)
+        assert sp.fraction() == pytest.approx(20.0 / (20.0 + 125.0))
+        clock.t += 60.0  # "fit" took 80 s against 40 estimated: this machine is 2x slower
+        bar = utils.progress_bar(1000, 0, "training CGM")  # relabel had no bar: it ends with "fit"
+        assert sp.current == "train" and sp.actual["fit"] == pytest.approx(80.0) and sp.actual["relabel"] == 0.0
+        assert sp.speed() == pytest.approx(2.0)
+        assert sp.seconds_left() == pytest.approx(200.0)  # no rate measured yet in "train": 2 x 100
+        clock.t += 50.0
+        bar.update(500)
+        assert sp.seconds_left() == pytest.approx(50.0)  # its own rate: 500 left at 10/s
+    assert sp.current is None and sp.actual["train"] == pytest.approx(50.0)
+    lines = buf.getvalue().splitlines()
+    assert lines[0] == "[1/4 data] | all stages 0%, 2.4 min left"
+    assert "[4/4 train] training CGM 500/1000 | all stages 72%, 0.8 min left" in lines  # 130 s of 180
+    assert utils._STAGED is None and not isinstance(utils.progress_bar(5, 0, "fit V"), utils.StagedProgress)
+
+
+def test_staged_progress_refuses_an_unknown_stage():
+    sp = utils.StagedProgress([("a", None, 1.0)], file=io.StringIO(), tty=False)
+    with pytest.raises(ValueError, match=r"unknown stage 'b'; the stages: a"):
+        sp.start("b")

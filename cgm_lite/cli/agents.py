@@ -16,12 +16,21 @@ from cgm_lite.agents.registry import ALGOS
 from cgm_lite.cli.flags import add_config_flags, config_changes
 from cgm_lite.config import DEFAULT_PRESET, PRESETS, QUICK_STEPS, preset
 from cgm_lite.data import load_dataset
+from cgm_lite.data.regenerated import cache_path, recipe
 from cgm_lite.experiments.pipeline import EVAL_EPISODES, EVAL_SEED, load_agent, train_agent
 from cgm_lite.experiments.rollout import evaluate
-from cgm_lite.utils import atomic_write_bytes, atomic_write_json
+from cgm_lite.utils import StagedProgress, atomic_write_bytes, atomic_write_json
 
 ALIASES = {"--steps": "train.steps", "--lam": "gae.lam", "--bf16": "train.bf16"}
 PIPELINE_EVAL_EVERY = 2500  # the pipeline's learning curve: an evaluation every 2,500 updates
+
+# What the pipeline's time-left display expects a stage to cost before it starts, in seconds per unit,
+# measured on the 2-core reference machine with one thread (the table3 trials of data/results/table3/ and
+# the `pipeline` logs of 2026-12-16). Only stages not yet started use them, scaled by how fast this machine
+# ran the finished ones; a running stage is timed by its own rate.
+SECONDS_PER = {"transition generated": 1 / 6500, "V update": 1 / 410, "c(s) update": 1 / 460,
+               "transition relabelled": 1e-5, "episode step": 2e-4}
+SECONDS_PER_UPDATE = {"windows": 0.035, "bc": 0.0022, "rvs": 0.0022, "iql": 0.0086, "cql": 0.1}
 
 
 def add_run_args(p, algo_default: str | None = None, eval_every: int = 0) -> None:
@@ -69,11 +78,16 @@ def _train_command(args) -> int:
     return 0
 
 
-def _train(args, ds=None):
+def run_config(args):
+    """The run's config: the preset and recipe of ``--algo``, the flags on top, ``--quick``'s length."""
     changes = config_changes(args)
     if args.quick and "steps" not in changes.get("train", {}):
         changes.setdefault("train", {})["steps"] = QUICK_STEPS
-    cfg = preset(args.preset, args.algo).override(changes)
+    return preset(args.preset, args.algo).override(changes)
+
+
+def _train(args, ds=None):
+    cfg = run_config(args)
     if args.quick:
         print(f"--quick: {cfg.train.steps} updates, a demo: the agent is NOT trained to convergence (the "
               f"{args.preset} preset trains {preset(args.preset, args.algo).train.steps}; see README)")
@@ -91,43 +105,63 @@ def _train(args, ds=None):
     return res.checkpoint
 
 
-def _evaluate(args):
+def _evaluate(args, quiet: bool = False):
     agent = load_agent(args.checkpoint)
     res = evaluate(agent, episodes=args.episodes, seed=args.seed, batched=not args.sequential)
     out = res.summary() | {"checkpoint": str(args.checkpoint), "seed": args.seed, "algo": agent.algo,
                            "env_id": agent.env_id} | agent.info
-    print(json.dumps(out, indent=2))
+    if not quiet:
+        print(json.dumps(out, indent=2))
     if args.json:
         atomic_write_json(args.json, out)
     return 0
 
 
+def pipeline_stages(args, cfg) -> list[tuple[str, str | None, float]]:
+    """The pipeline's stages for :class:`cgm_lite.utils.StagedProgress`: (name, the progress bar that does
+    the work, estimated seconds from :data:`SECONDS_PER`). CGM and ACT have the advantage stage."""
+    n = sum(k for _, k in recipe(args.dataset, args.size, 0)["segments"])  # transitions
+    cached = cache_path(args.dataset, args.size, 0).exists()
+    updates = cfg.train.steps
+    per_update = SECONDS_PER_UPDATE["windows" if ALGOS[args.algo].batches == "windows" else args.algo]
+    evals = updates // args.eval_every if args.eval_every else 0
+    episode = args.episodes * 1000 * SECONDS_PER["episode step"]  # at most 1000 steps an episode
+    stages = [("dataset", "generating", 0.0 if cached else n * SECONDS_PER["transition generated"])]
+    if ALGOS[args.algo].conditioning == "advantage":
+        stages += [("V", "fit V", cfg.value.steps * SECONDS_PER["V update"]),
+                   ("relabel", None, n * SECONDS_PER["transition relabelled"]),
+                   ("c(s)", "fit c(s)", cfg.predictor.steps * SECONDS_PER["c(s) update"])]
+    return stages + [("training", "training", updates * per_update + evals * episode),
+                     ("evaluation", None, episode), ("report", None, 1.0)]
+
+
 def _pipeline(args):
     """dataset -> (V, relabel, c(s)) -> training -> evaluation -> summary.json, report.md, curve.png.
 
-    Each stage says when it starts and how long it took; training shows its own progress and time left. A
-    rerun in the same folder resumes: finished stages are not redone (the dataset is cached, the advantage
-    stage is kept in the run folder, training continues its checkpoint)."""
-    t0, stages = time.time(), []
-    preset(args.preset, args.algo).override(config_changes(args))  # a bad setting fails before any work
-    needs_adv = ALGOS[args.algo].conditioning == "advantage"
-    plan = ["dataset", "advantage stage (V, relabel, c(s)) + training" if needs_adv else "training",
-            "evaluation", "report"]
-
-    def stage(i, text):
-        stages.append({"stage": plan[i], "started_s": round(time.time() - t0, 1)})
-        print(f"[pipeline {i + 1}/{len(plan)}] {text}", flush=True)
-
-    stage(0, f"dataset {args.dataset}")
-    ds = load_dataset(args.dataset, size=args.size, seed=0)
-    stage(1, f"{plan[1]}: {args.algo}, the progress bars below show each part's time left")
-    ckpt = _train(args, ds)
-    stage(2, f"evaluation: {args.episodes} episodes (reset seeds from {EVAL_SEED})")
-    out = Path(ckpt).parent
-    _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=EVAL_SEED, sequential=False,
-                                 json=out / "evaluation.json"))
-    stage(3, f"report in {out}")
-    write_report(out, args, stages, time.time() - t0)
+    One progress display over the stages with the time left over all of them (a redrawn line on a
+    terminal, a line every 5% in a log). A rerun in the same folder resumes: finished stages are not redone
+    (the dataset is cached, the advantage stage is kept in the run folder, training continues its
+    checkpoint)."""
+    t0 = time.time()
+    cfg = run_config(args)  # a bad setting fails before any work
+    plan = pipeline_stages(args, cfg)
+    print(f"[pipeline] {args.algo} on {args.dataset}: " + " -> ".join(s[0] for s in plan), flush=True)
+    with StagedProgress(plan) as display:
+        display.start("dataset")
+        ds = load_dataset(args.dataset, size=args.size, seed=0)
+        ckpt = _train(args, ds)
+        display.start("evaluation")
+        out = Path(ckpt).parent
+        _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=EVAL_SEED, sequential=False,
+                                     json=out / "evaluation.json"), quiet=True)
+        display.start("report")
+        stages = [{"stage": name, "seconds": round(display.actual.get(name, time.time() - display.started), 1)}
+                  for name in display.names[:-1]]
+    summary = write_report(out, args, stages, time.time() - t0)
+    sc = summary["score"]
+    print(f"[pipeline] {args.algo} on {args.dataset}: normalised {sc['normalized_mean']:.1f} +- "
+          f"{sc['normalized_std']:.1f} over {sc['episodes']} episodes after {summary['updates']} updates, "
+          f"{(time.time() - t0) / 60:.1f} min; report {out / 'report.md'}", flush=True)
     return 0
 
 
@@ -168,7 +202,8 @@ def write_report(out: Path, args, stages: list, seconds: float) -> dict:
              f"- normalised score: **{s['normalized_mean']:.1f} +- {s['normalized_std']:.1f}** over {s['episodes']} "
              f"episodes (episode length {s['length_mean']:.0f}), after {state['step']} updates",
              f"- training: {summary['training_seconds'] / 60:.1f} min ({summary['training_cpu_seconds'] / 60:.1f} "
-             f"CPU-min, evaluations excluded); this call of the pipeline: {seconds / 60:.1f} min"]
+             f"CPU-min, evaluations excluded); this call of the pipeline: {seconds / 60:.1f} min",
+             "- stages of this call: " + ", ".join(f"{st['stage']} {st['seconds']:.0f} s" for st in stages)]
     if summary["quick"]:
         lines.append("- **--quick**: a demo length; the agent is not trained to convergence")
     if curve:
