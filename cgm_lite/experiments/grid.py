@@ -80,9 +80,13 @@ class Trial:
     seed: int
 
     @property
+    def column(self) -> str:
+        """The table column of the trial: the algo, or algo-variant for an ablation ("cgm-a")."""
+        return self.algo if self.variant == FULL else f"{self.algo}-{self.variant}"
+
+    @property
     def id(self) -> str:
-        algo = self.algo if self.variant == FULL else f"{self.algo}-{self.variant}"
-        return f"{self.dataset}__{algo}__seed{self.seed}"
+        return f"{self.dataset}__{self.column}__seed{self.seed}"
 
 
 def _names(key: str, value, allowed) -> tuple:
@@ -393,27 +397,41 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt(f"signal {signum}")
 
 
-def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> tuple[str, list[dict]]:
-    """Mean +- std over seeds of each (dataset, algo, variant): a Markdown table and CSV rows.
-
-    Writes ``table.md`` and ``table.csv`` into the results folder; missing trials are counted, not guessed.
-    """
+def cell_scores(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> dict[tuple[str, str], list[float]]:
+    """{(dataset, column): [score of each finished seed]} over the grid's trials, in grid order; a cell with
+    no finished trial is an empty list (counted, never guessed)."""
     results_dir = Path(results_root) / spec.name
     cells: dict[tuple[str, str], list[float]] = {}
     for t in trials(spec):
         r = read_result(results_dir / f"{t.id}.json")
-        column = t.algo if t.variant == FULL else f"{t.algo}-{t.variant}"
-        cells.setdefault((t.dataset, column), [])
+        cells.setdefault((t.dataset, t.column), [])
         if r is not None:
-            cells[(t.dataset, column)].append(r["score"]["normalized_mean"])
+            cells[(t.dataset, t.column)].append(r["score"]["normalized_mean"])
+    return cells
+
+
+def mean_std(xs: list[float]) -> tuple[float | None, float | None]:
+    """Mean and population std over seeds (std 0 for one seed; None, None for none)."""
+    if not xs:
+        return None, None
+    return statistics.fmean(xs), statistics.pstdev(xs) if len(xs) > 1 else 0.0
+
+
+def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, write: bool = True) -> tuple[str, list[dict]]:
+    """Mean +- std over seeds of each (dataset, algo, variant): a Markdown table and CSV rows.
+
+    Writes ``table.md`` and ``table.csv`` into the results folder (unless ``write`` is False); missing
+    trials are counted, not guessed.
+    """
+    results_dir = Path(results_root) / spec.name
+    cells = cell_scores(spec, results_root)
     columns = list(dict.fromkeys(c for _, c in cells))
     rows, md = [], [f"| dataset | {' | '.join(columns)} |", "|---" * (len(columns) + 1) + "|"]
     for ds in spec.datasets:
         line = []
         for c in columns:
             xs = cells.get((ds, c), [])
-            mean = statistics.fmean(xs) if xs else None
-            std = statistics.pstdev(xs) if len(xs) > 1 else 0.0 if xs else None
+            mean, std = mean_std(xs)
             rows.append({"dataset": ds, "algo": c, "n": len(xs), "of": len(spec.seeds),
                          "mean": None if mean is None else round(mean, 2),
                          "std": None if std is None else round(std, 2)})
@@ -425,7 +443,7 @@ def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> tuple[
     writer = csv.DictWriter(buf, fieldnames=["dataset", "algo", "n", "of", "mean", "std"])
     writer.writeheader()
     writer.writerows(rows)
-    if results_dir.exists():
+    if write and results_dir.exists():
         atomic_write_bytes(results_dir / "table.md", text.encode())
         atomic_write_bytes(results_dir / "table.csv", buf.getvalue().encode())
     return text, rows

@@ -1,0 +1,117 @@
+"""Reading the results store: the paper's tables and figures from a grid's finished trials.
+
+    from cgm_lite.experiments import results as R
+    spec = R.load_spec("experiments/table3.toml")
+    R.table3_markdown(spec)                   # Table 3: ours (mean +- std over seeds) beside published
+    R.curve_stats(R.load_results(spec), "walker2d-medium-replay", "cgm")   # Fig. 6: mean / std per step
+    R.env_averages(spec, "cgm-noae")          # Table 6 / 7: the average over each env's datasets
+
+Everything here reads ``data/results/<spec>/`` (what :mod:`cgm_lite.experiments.grid` writes) and
+``data/published.json`` (published D4RL numbers of the paper's baselines, with their sources); nothing
+trains. Notebook 08 and README's tables are built from these functions.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from cgm_lite.data.regenerated import ROOT, parse_name
+from cgm_lite.experiments.grid import RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec, mean_std, read_result, trials
+
+__all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
+           "best_per_row", "table3_markdown"]
+
+PUBLISHED_FILE = ROOT / "data" / "published.json"
+
+
+def published(path: str | Path = PUBLISHED_FILE) -> dict:
+    """The published scores: {"scores": {dataset: {algo: score}}, "sources": {algo: text}, ...}."""
+    return json.loads(Path(path).read_text())
+
+
+def load_results(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> dict[str, dict]:
+    """{trial id: result} for the finished trials of ``spec`` (missing ones are absent), in grid order."""
+    folder = Path(results_root) / spec.name
+    found = {t.id: read_result(folder / f"{t.id}.json") for t in trials(spec)}
+    return {k: v for k, v in found.items() if v is not None}
+
+
+def curve_stats(results: dict[str, dict], dataset: str, column: str) -> dict | None:
+    """The learning curve of one (dataset, column) over its seeds: {"steps", "mean", "std", "n"} with mean
+    and population std over seeds of the normalised score at each evaluation step (the paper's Fig. 6 / 7
+    draw mean and a band). Only steps every seed reached are kept. ``None`` if no seed finished."""
+    wanted = {Trial(**r["trial"]) for r in results.values()}
+    wanted = {t for t in wanted if t.dataset == dataset and t.column == column}
+    curves = [r["curve"] for r in results.values() if Trial(**r["trial"]) in wanted]
+    if not curves:
+        return None
+    steps = sorted(set.intersection(*({p["step"] for p in c} for c in curves)))
+    y = np.array([[next(p["normalized_mean"] for p in c if p["step"] == s) for s in steps] for c in curves])
+    return {"steps": np.array(steps), "mean": y.mean(0), "std": y.std(0), "n": len(curves)}
+
+
+def curve_score(curve: list[dict], last: int = 4) -> float:
+    """The mean normalised score of the last ``last`` points of a learning curve: a learning-curve-based
+    score, less of a lottery than the last point alone when a curve swings between evaluations."""
+    if not curve:
+        raise ValueError("curve_score: the curve has no points")
+    return float(np.mean([p["normalized_mean"] for p in curve[-last:]]))
+
+
+def env_averages(spec: GridSpec, column: str, results_root: str | Path = RESULTS_ROOT) -> dict[str, dict]:
+    """Table 6 / 7: per env, the mean over its datasets of the seed-mean score of ``column``:
+    {env: {"mean": float | None, "datasets": done, "of": planned}}. An env with a dataset still missing
+    gets ``None`` (an average over part of an env's levels is not the paper's number)."""
+    cells = cell_scores(spec, results_root)
+    if not any(c == column for _, c in cells):
+        raise ValueError(f"column {column!r} is not in grid {spec.name!r}; its columns: "
+                         f"{', '.join(dict.fromkeys(c for _, c in cells))}")
+    out: dict[str, dict] = {}
+    for ds in spec.datasets:
+        env = parse_name(ds)[0]
+        entry = out.setdefault(env, {"means": [], "of": 0})
+        entry["of"] += 1
+        mean, _ = mean_std(cells[(ds, column)])
+        if mean is not None:
+            entry["means"].append(mean)
+    return {env: {"mean": float(np.mean(e["means"])) if len(e["means"]) == e["of"] else None,
+                  "datasets": len(e["means"]), "of": e["of"]} for env, e in out.items()}
+
+
+def best_per_row(scores: dict[str, float | None]) -> set[str]:
+    """The columns with the highest score of a row (ties all marked; missing scores ignored)."""
+    known = {k: v for k, v in scores.items() if v is not None}
+    if not known:
+        return set()
+    top = max(known.values())
+    return {k for k, v in known.items() if v == top}
+
+
+def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
+                    published_path: str | Path = PUBLISHED_FILE) -> str:
+    """The Table 3 analogue: our columns (mean +- std over seeds, done/planned) and the published ones,
+    the best of ours and the best published in each row in bold (marked separately: two different
+    datasets and scales)."""
+    cells, pub = cell_scores(spec, results_root), published(published_path)
+    ours = list(dict.fromkeys(c for _, c in cells))
+    theirs = list(pub["sources"])
+    head = ([f"ours: {c}" for c in ours] + [f"published: {c}" for c in theirs])
+    lines = ["| dataset | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
+    for ds in spec.datasets:
+        stats = {c: mean_std(cells[(ds, c)]) for c in ours}
+        best_ours = best_per_row({c: (None if m is None else round(m, 1)) for c, (m, _) in stats.items()})
+        row_pub = pub["scores"].get(ds, {})
+        best_pub = best_per_row({c: row_pub.get(c) for c in theirs})
+        cell = []
+        for c in ours:
+            m, s = stats[c]
+            text = "—" if m is None else f"{m:.1f} ± {s:.1f} ({len(cells[(ds, c)])}/{len(spec.seeds)})"
+            cell.append(f"**{text}**" if c in best_ours else text)
+        for c in theirs:
+            v = row_pub.get(c)
+            text = "—" if v is None else f"{v:.1f}"
+            cell.append(f"**{text}**" if c in best_pub else text)
+        lines.append(f"| {ds} | " + " | ".join(cell) + " |")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,85 @@
+"""The results store read back: curves over seeds, curve scores, env averages, Table 3 with bold bests."""
+import json
+
+import numpy as np
+import pytest
+
+from cgm_lite.experiments import grid as G
+from cgm_lite.experiments import results as R
+
+
+def write(folder, ds, algo, seed, curve_means, variant="full"):
+    t = G.Trial(ds, algo, variant, seed)
+    curve = [{"step": 10 * (i + 1), "normalized_mean": m, "normalized_std": 0.0} for i, m in enumerate(curve_means)]
+    r = {"format": G.RESULT_FORMAT, "trial": {"dataset": ds, "algo": algo, "variant": variant, "seed": seed},
+         "id": t.id, "curve": curve, "score": {"normalized_mean": curve_means[-1]}}
+    (folder / f"{t.id}.json").write_text(json.dumps(r))
+
+
+@pytest.fixture
+def store(tmp_path):
+    spec = G.spec_from_dict({"datasets": ["hopper-medium", "hopper-medium-replay", "walker2d-medium"],
+                             "algos": ["cgm", "dt"], "seeds": [0, 1], "updates": 20}, "s")
+    folder = tmp_path / "s"
+    folder.mkdir()
+    write(folder, "hopper-medium", "cgm", 0, [10.0, 20.0])
+    write(folder, "hopper-medium", "cgm", 1, [30.0, 40.0])
+    write(folder, "hopper-medium", "dt", 0, [5.0, 50.0])
+    write(folder, "hopper-medium-replay", "cgm", 0, [1.0, 2.0, 3.0])  # a longer curve: only shared steps
+    write(folder, "walker2d-medium", "dt", 1, [7.0, 8.0])
+    return spec, tmp_path
+
+
+def test_curve_stats_mean_and_std_over_seeds_by_hand(store):
+    spec, root = store
+    res = R.load_results(spec, root)
+    assert len(res) == 5
+    c = R.curve_stats(res, "hopper-medium", "cgm")
+    assert c["n"] == 2 and c["steps"].tolist() == [10, 20]
+    assert c["mean"].tolist() == [20.0, 30.0] and c["std"].tolist() == [10.0, 10.0]  # (10, 30), (20, 40)
+    assert R.curve_stats(res, "hopper-medium", "act") is None
+
+
+def test_curve_score_is_the_mean_of_the_last_points():
+    curve = [{"normalized_mean": v} for v in (1.0, 50.0, 2.0, 4.0, 6.0)]
+    assert R.curve_score(curve, last=3) == pytest.approx(4.0)
+    assert R.curve_score(curve, last=10) == pytest.approx(12.6)
+    with pytest.raises(ValueError, match="no points"):
+        R.curve_score([])
+
+
+def test_env_averages_need_every_dataset_of_the_env(store):
+    spec, root = store
+    cgm = R.env_averages(spec, "cgm", root)
+    # hopper: medium (20+40)/2 = 30 and medium-replay 3 -> 16.5; walker2d: its one dataset has no cgm
+    assert cgm["hopper"] == {"mean": pytest.approx(16.5), "datasets": 2, "of": 2}
+    assert cgm["walker2d"] == {"mean": None, "datasets": 0, "of": 1}
+    dt = R.env_averages(spec, "dt", root)
+    assert dt["hopper"]["mean"] is None and dt["walker2d"]["mean"] == pytest.approx(8.0)
+    with pytest.raises(ValueError, match=r"column 'iql' is not in grid 's'; its columns: cgm, dt"):
+        R.env_averages(spec, "iql", root)
+
+
+def test_best_per_row_marks_ties_and_skips_missing():
+    assert R.best_per_row({"a": 1.0, "b": 3.0, "c": 3.0, "d": None}) == {"b", "c"}
+    assert R.best_per_row({"a": None}) == set()
+
+
+def test_table3_marks_our_best_and_the_published_best_apart(store, tmp_path):
+    spec, root = store
+    pub = tmp_path / "pub.json"
+    pub.write_text(json.dumps({"sources": {"bc": "x", "dt": "y"},
+                               "scores": {"hopper-medium": {"bc": 60.0, "dt": 50.0}}}))
+    lines = R.table3_markdown(spec, root, pub).splitlines()
+    assert lines[0] == "| dataset | ours: cgm | ours: dt | published: bc | published: dt |"
+    # hopper-medium: cgm 30.0 (2 seeds) < dt 50.0 (1 seed); published bc 60 > dt 50
+    assert lines[2] == "| hopper-medium | 30.0 ± 10.0 (2/2) | **50.0 ± 0.0 (1/2)** | **60.0** | 50.0 |"
+    assert lines[3] == "| hopper-medium-replay | **3.0 ± 0.0 (1/2)** | — | — | — |"
+
+
+def test_the_published_file_names_a_source_for_every_column():
+    pub = R.published()
+    cols = set(pub["sources"])
+    assert {"bc", "iql", "cql", "dt", "tt"} <= cols
+    for ds, row in pub["scores"].items():
+        assert set(row) <= cols and all(np.isfinite(v) for v in row.values()), ds
