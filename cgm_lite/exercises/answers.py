@@ -7,14 +7,15 @@ BLANK = ("is not written yet: replace `raise NotImplementedError()` under `# YOU
          "(the markdown above the cell says what it should compute)")
 
 
-def call(fn, *args, what: str | None = None):
-    """``fn(*args)``; a stub that raises NotImplementedError becomes a message that teaches."""
+def call(fn, *args, what: str | None = None, allow_none: bool = False):
+    """``fn(*args)``; a stub that raises NotImplementedError becomes a message that teaches. ``None`` is
+    refused as a forgotten ``return`` unless ``allow_none`` (an answer that may be "no value")."""
     name = what or getattr(fn, "__name__", "your function")
     try:
         out = fn(*args)
     except NotImplementedError:
         raise AssertionError(f"{name} {BLANK}") from None
-    if out is None:
+    if out is None and not allow_none:
         raise AssertionError(f"{name} returned None: end it with `return` and your result")
     return out
 

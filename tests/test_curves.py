@@ -1,0 +1,18 @@
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from cgm_lite.view.curves import plot_curves  # noqa: E402
+
+
+def test_plot_curves_draws_mean_and_band_and_skips_missing():
+    fig, ax = plt.subplots()
+    c = {"steps": np.array([10, 20]), "mean": np.array([1.0, 3.0]), "std": np.array([0.5, 1.0]), "n": 2}
+    plot_curves(ax, {"cgm": c, "dt": None}, title="t")
+    assert len(ax.lines) == 1 and ax.lines[0].get_ydata().tolist() == [1.0, 3.0]
+    band = ax.collections[0].get_paths()[0].vertices  # the polygon of mean -+ std
+    assert band[:, 1].min() == 0.5 and band[:, 1].max() == 4.0
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["cgm (2 seeds)"]
+    plt.close(fig)
