@@ -113,3 +113,30 @@ def test_sigma2_view_bad_input():
         W.sigma2_view(np.zeros(5), np.zeros(4), 0.9)
     with pytest.raises(ValueError, match="sigma2"):
         W.sigma2_view(np.zeros(5), np.zeros(5), 0.3 - 0.4)
+
+
+def test_a_slider_move_updates_the_live_figure_in_place():
+    pytest.importorskip("ipywidgets")
+    ds, v = noisy_chain(n_episodes=20)
+    lam = W.lambda_explorer(ds, v, gamma=0.9)
+    lam.widget
+    fig, arts = lam._live
+    before, n_axes = lam._image.value, len(fig.axes)
+    lam.sliders["lam"].value = 0.5
+    assert lam._image.value != before and lam._image.value[:8] == b"\x89PNG\r\n\x1a\n"
+    assert lam._live[0] is fig and len(fig.axes) == n_axes  # the same figure, no new axes
+    view = W.lambda_view(lam.inputs, 0.5, lam.values()["episode"])
+    assert arts["dot_b"].get_ydata()[0] == pytest.approx(view["bias"] ** 2)  # the marker sits on the curve
+    assert arts["vline"].get_xdata()[0] == 0.5
+    assert np.array_equal(arts["trace"].get_ydata(), view["trace"])
+
+
+def test_sigma2_explorer_draws_the_fitted_predictor_as_bin_means():
+    keys = np.arange(100.0)
+    s2 = W.sigma2_explorer(keys, np.zeros(100), n_bins=4, fitted=2 * keys)
+    fig = s2.draw(0.9)
+    fitted = next(ln for ln in fig.axes[0].lines if ln.get_label().startswith("fitted"))
+    # 4 quantile bins of 0..99 hold 0-24, 25-49, 50-74, 75-99: bin means of 2 * key by hand
+    assert fitted.get_ydata().tolist() == [24.0, 74.0, 124.0, 174.0]
+    with pytest.raises(ValueError, match=r"fitted must have one value per key, got \(3,\) for \(100,\)"):
+        W.sigma2_explorer(keys, np.zeros(100), fitted=np.zeros(3))
