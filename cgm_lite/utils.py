@@ -151,17 +151,26 @@ class StagedProgress:
         self.tty = self.file.isatty() if tty is None else tty
         self.every, self.t0, self.current, self.started = every, time.time(), None, time.time()
         self.part_n, self.part_total, self.part_t0, self.part_n0, self.desc = 0, 0, 0.0, 0, ""
-        self._next, self._last_draw = every, 0.0
+        self._next, self._last_draw, self._gap_from = every, 0.0, None
 
     # -- stages
     def start(self, name: str) -> None:
-        """Finish the stages before ``name`` (skipped ones take 0 s) and start it."""
+        """Finish the stages before ``name`` and start it. A stage without a bar that ran between the
+        end of the last bar and now (relabelling between "fit V" and "fit c(s)") gets that time; stages
+        that were skipped (a cached dataset, a kept advantage stage) get 0 s."""
         if name not in self.estimate:
             raise ValueError(f"unknown stage {name!r}; the stages: {', '.join(self.names)}")
         now = time.time()
         for earlier in self.names[:self.names.index(name)]:
-            if earlier not in self.actual:
-                self.actual[earlier] = now - self.started if earlier == self.current else 0.0
+            if earlier in self.actual:
+                continue
+            if earlier == self.current:
+                self.actual[earlier] = now - self.started
+            elif self.opened_by[earlier] is None and self._gap_from is not None:
+                self.actual[earlier], self._gap_from = now - self._gap_from, None
+            else:
+                self.actual[earlier] = 0.0
+        self._gap_from = None
         self.current, self.started, self.part_total, self.desc = name, now, 0, ""
         if self.tty:
             print(file=self.file)
@@ -230,6 +239,11 @@ class StagedProgress:
         pass
 
     def close(self) -> None:
+        """The end of a part: its stage is finished (the time until the next stage starts belongs to
+        the bar-less stage in between, if any)."""
+        if self.current is not None and self.current not in self.actual and self.part_total:
+            self.actual[self.current] = time.time() - self.started
+            self._gap_from = time.time()
         self._draw(force=True)
 
     def __enter__(self):

@@ -193,8 +193,11 @@ def test_staged_progress_time_left_by_hand(monkeypatch):
         assert sp.seconds_left() == pytest.approx(20.0 + 105.0)
         assert sp.fraction() == pytest.approx(20.0 / (20.0 + 125.0))
         clock.t += 60.0  # "fit" took 80 s against 40 estimated: this machine is 2x slower
-        bar = utils.progress_bar(1000, 0, "training CGM")  # relabel had no bar: it ends with "fit"
-        assert sp.current == "train" and sp.actual["fit"] == pytest.approx(80.0) and sp.actual["relabel"] == 0.0
+        bar.close()
+        clock.t += 5.0  # relabel has no bar: the time from the end of "fit" to the next bar is its
+        bar = utils.progress_bar(1000, 0, "training CGM")
+        assert sp.current == "train" and sp.actual["fit"] == pytest.approx(80.0)
+        assert sp.actual["relabel"] == pytest.approx(5.0)
         assert sp.speed() == pytest.approx(2.0)
         assert sp.seconds_left() == pytest.approx(200.0)  # no rate measured yet in "train": 2 x 100
         clock.t += 50.0
@@ -203,7 +206,7 @@ def test_staged_progress_time_left_by_hand(monkeypatch):
     assert sp.current is None and sp.actual["train"] == pytest.approx(50.0)
     lines = buf.getvalue().splitlines()
     assert lines[0] == "[1/4 data] | all stages 0%, 2.4 min left"
-    assert "[4/4 train] training CGM 500/1000 | all stages 72%, 0.8 min left" in lines  # 130 s of 180
+    assert "[4/4 train] training CGM 500/1000 | all stages 73%, 0.8 min left" in lines  # 135 s of 185
     assert utils._STAGED is None and not isinstance(utils.progress_bar(5, 0, "fit V"), utils.StagedProgress)
 
 
