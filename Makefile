@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # NBVAL_IGNORE_OUTPUT and stderr, see conftest.py at the top), two workers.
 PYTEST_ARGS ?= -n 2 --dist loadfile
 
-.PHONY: setup lab test notebooks student doctor clean-cache
+.PHONY: setup lab dashboard test notebooks student doctor clean-cache
 setup:
 	@bash scripts/bootstrap.sh
 
@@ -13,6 +13,11 @@ setup:
 lab: setup
 	$(VENV)/bin/jupyter trust notebooks/*.ipynb  # the committed outputs (3-D views, HTML) show before a run
 	$(VENV)/bin/jupyter lab --ServerApp.ip=127.0.0.1 --ServerApp.root_dir=notebooks $(if $(filter 0,$(shell id -u)),--allow-root,)
+
+# The instructor's page (notebooks/dashboard.ipynb) served by Voila on 127.0.0.1; a port in use -> the next free
+# one (Voila says which in its "Voila is running at" line).
+dashboard: setup
+	$(VENV)/bin/voila notebooks/dashboard.ipynb --no-browser --Voila.ip=127.0.0.1 --port=8866 --show_tracebacks=True
 
 test: setup
 	$(PY) -m pytest tests notebooks --nbval --nbval-current-env --nbval-sanitize-with nbval_sanitize.cfg --nbval-cell-timeout=600 $(PYTEST_ARGS)
