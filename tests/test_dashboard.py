@@ -25,7 +25,7 @@ def dash():
 def test_the_page_has_the_explorers_of_the_dataset(dash):
     assert dash.status.value == "hopper-medium-replay: ready" and dash.progress.value == dash.progress.max == 5
     assert "3,000 transitions" in dash.card.value and "Hopper-v5" in dash.card.value
-    assert [dash.tabs.get_title(i) for i in range(4)] == ["λ: GAE labels (Eq. 6)", "σ: the expectile (Eq. 5)",
+    assert [dash.tabs.get_title(i) for i in range(4)] == ["λ: GAE labels (Eq. 6)", "σ: the expectile (Eq. 4)",
                                                          "σ2: the predictor c(s) (Eq. 7)", "agents: a rollout"]
     before = dash.lam._image.value
     dash.lam.sliders["lam"].value = 0.5

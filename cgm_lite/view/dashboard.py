@@ -74,7 +74,7 @@ class Dashboard:
                           w.HBox([self.agent_choice, self.run_button]), self.score,
                           w.HBox([self.video, self.scene])])
         self.tabs = w.Tab(children=[*self.explorers, rollout])
-        for i, title in enumerate(("λ: GAE labels (Eq. 6)", "σ: the expectile (Eq. 5)",
+        for i, title in enumerate(("λ: GAE labels (Eq. 6)", "σ: the expectile (Eq. 4)",
                                    "σ2: the predictor c(s) (Eq. 7)", "agents: a rollout")):
             self.tabs.set_title(i, title)
         self.page = w.VBox([w.HTML(STYLE + "<h2>CGM workbook: the instructor's page</h2>"),

@@ -267,7 +267,7 @@ class ExpectileExplorer(_Explorer):
     def __init__(self, samples, sigma: float = 0.5):
         self.samples = np.asarray(samples, dtype=np.float64).reshape(-1)
         super().__init__({"sigma": w.FloatSlider(value=sigma, min=0.01, max=0.99, step=0.01,
-                                                 description="σ (Eq. 5)")})
+                                                 description="σ (Eq. 4)")})
 
     def _build(self, fig):
         ax = fig.subplots(1, 2)
