@@ -1,4 +1,5 @@
-"""Print the README's tables (datasets, behaviour policies, shipped checkpoints) from the committed cards.
+"""Print the README's tables (datasets, behaviour policies, shipped checkpoints, the experiments) from the
+committed cards and the results store.
 
     python scripts/readme_tables.py
 """
@@ -68,6 +69,21 @@ def checkpoint_table() -> str:
     return "\n".join(rows)
 
 
+def experiment_tables() -> str:
+    """Table 3 beside the published numbers, the ablation I comparison, and the compute the grids took."""
+    sys.path.insert(0, str(ROOT))
+    from cgm_lite.experiments import results as R
+    out = []
+    for name in ("table3", "ablation2"):
+        spec = R.load_spec(ROOT / "experiments" / f"{name}.toml")
+        res = R.load_results(spec)
+        cpu = sum(r["times"]["train_cpu_seconds"] for r in res.values()) / 3600
+        out.append(f"{name}: {len(res)} trials finished, {cpu:.1f} CPU-hours of training")
+        if name == "table3":
+            out.append(R.table3_markdown(spec))
+    return "\n\n".join(out)
+
+
 if __name__ == "__main__":
-    print(dataset_table(), policy_table(), checkpoint_table(), sep="\n\n")
+    print(dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), sep="\n\n")
     sys.exit(0)
