@@ -224,9 +224,13 @@ class StagedProgress:
             self._next = (int(100 * self.fraction() / self.every) + 1) * self.every
 
     # -- parts: what progress_bar returns while the display is active
+    def stage_of(self, desc: str) -> str | None:
+        """The stage a progress bar with this ``desc`` does the work of (None: not one of ours)."""
+        return next((n for n in self.names if self.opened_by[n] and desc.startswith(self.opened_by[n])), None)
+
     def part(self, total: int, initial: int, desc: str) -> "StagedProgress":
-        stage = next((n for n in self.names if self.opened_by[n] and desc.startswith(self.opened_by[n])), None)
-        if stage is not None and stage != self.current:
+        stage = self.stage_of(desc)
+        if stage != self.current:
             self.start(stage)
         self.part_total, self.part_n, self.part_n0, self.part_t0, self.desc = total, initial, initial, time.time(), desc
         return self
@@ -262,8 +266,8 @@ _STAGED: StagedProgress | None = None  # the active StagedProgress, if any (see 
 
 def progress_bar(total: int, initial: int = 0, desc: str = "", disable: bool = False):
     """A tqdm bar on a terminal (or in a notebook); :class:`LineProgress` when stderr is a file or a pipe;
-    a part of the :class:`StagedProgress` display while one is active."""
-    if _STAGED is not None and not disable:
+    a part of the :class:`StagedProgress` display while one is active and the bar does one of its stages."""
+    if _STAGED is not None and not disable and _STAGED.stage_of(desc) is not None:
         return _STAGED.part(total, initial, desc)
     if disable or sys.stderr.isatty() or "ipykernel" in sys.modules:
         return tqdm(total=total, initial=initial, desc=desc, disable=disable, mininterval=0.5)

@@ -70,7 +70,8 @@ def checkpoint_table() -> str:
 
 
 def experiment_tables() -> str:
-    """Table 3 beside the published numbers, the ablation I comparison, and the compute the grids took."""
+    """Table 3 beside the published numbers (its cgm-noae column is ablation I), and the compute the
+    grids took."""
     sys.path.insert(0, str(ROOT))
     from cgm_lite.experiments import results as R
     out = []

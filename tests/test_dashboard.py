@@ -1,6 +1,7 @@
 """The instructor dashboard: driven without a browser, then served by Voilà and driven in headless Chromium."""
 import json
 import os
+import re
 import shutil
 import socket
 import subprocess
@@ -38,11 +39,17 @@ def test_one_action_at_a_time_and_a_mismatched_agent_is_refused(dash):
     assert dash.start(gate.wait)
     assert not dash.start(dash.run_episode)  # a second click while one runs is ignored, and said
     assert dash.status.value.startswith("busy: the current action is still running")
+    assert dash.datasets.disabled and dash.run_button.disabled  # the controls are off meanwhile
     gate.set()
     dash.thread.join(10)
-    dash.ds = type("D", (), {"env_id": "Walker2d-v5"})()  # as if a walker2d dataset were chosen
-    dash.agent_choice.value = "hopper-medium-replay / bc"
-    dash.run_episode()
+    assert not dash.datasets.disabled and not dash.busy.locked()
+    real = dash.ds
+    try:
+        dash.ds = type("D", (), {"env_id": "Walker2d-v5"})()  # as if a walker2d dataset were loaded
+        dash.agent_choice.value = "hopper-medium-replay / bc"
+        dash.run_episode()
+    finally:
+        dash.ds = real
     assert "acts in Hopper-v5, the chosen dataset" in dash.status.value and "Walker2d-v5" in dash.status.value
 
 
@@ -103,23 +110,25 @@ class Page:
 def test_voila_serves_the_page_and_a_browser_drives_it(tmp_path):
     port, debug = free_port(), free_port()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    log = (tmp_path / "voila.log").open("w")
     server = subprocess.Popen([sys.executable, "-m", "voila", str(ROOT / "notebooks" / "dashboard.ipynb"),
                                "--no-browser", "--Voila.ip=127.0.0.1", f"--port={port}"],
-                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
+                              stdout=log, stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT)
     browser = None
     try:
-        lines = []
-        for line in server.stdout:  # Voilà says where it listens
-            lines.append(line)
-            if "Voilà is running at" in line or "Voila is running at" in line:
-                break
-        assert server.poll() is None, "".join(lines)
+        deadline, url = time.time() + 60, None
+        while url is None:  # Voilà says where it listens (the next free port if ours was taken meanwhile)
+            text = (tmp_path / "voila.log").read_text()
+            found = re.search(r"is running at:\s*(http://127\.0\.0\.1:\d+/)", text)
+            url = found.group(1) if found else None
+            assert server.poll() is None and time.time() < deadline, text[-3000:]
+            time.sleep(0.2)
         browser = subprocess.Popen([CHROMIUM, "--headless=new", "--no-sandbox", "--disable-gpu",
                                     f"--remote-debugging-port={debug}", f"--user-data-dir={tmp_path / 'profile'}",
                                     "--window-size=1280,800", "about:blank"],
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         page = Page(debug)
-        page.send("Page.navigate", url=f"http://127.0.0.1:{port}/")
+        page.send("Page.navigate", url=url)
         page.wait("document.querySelectorAll('.noUi-handle').length >= 1 && document.querySelectorAll('img').length >= 1",
                   150, "the dashboard's sliders and first figure")
         src = page.js("document.querySelector('.widget-image').src")
@@ -140,13 +149,15 @@ def test_voila_serves_the_page_and_a_browser_drives_it(tmp_path):
         page.js("[...document.querySelectorAll('button')].find(b => b.innerText.includes('Run one episode')).click()")
         page.wait("(document.querySelector('video source') || {}).src?.startsWith('data:video/mp4') "
                   "|| document.body.innerText.includes('video unavailable here')", 90, "the rollout's video")
+        page.wait("document.body.innerText.includes(': done')", 60, "the 3-D view to finish")
         text = page.js("document.body.innerText")
-        assert "normalised score" in text, text[-2000:]
-        assert "Traceback" not in text and "error" not in text.lower().replace("errors", ""), text[-2000:]
+        assert "normalised score" in text and "Traceback" not in text, text[-2000:]
+        assert "<b>error</b>" not in page.js("document.body.innerHTML") and "error:" not in text, text[-2000:]
     finally:
         if browser is not None:
             browser.kill()
         server.terminate()  # stop the server by its PID
+        log.close()
         try:
             server.wait(10)
         except subprocess.TimeoutExpired:

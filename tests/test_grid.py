@@ -80,6 +80,8 @@ def test_only_selects_a_part_of_the_grid_in_grid_order():
         "hopper-medium-replay__cgm-a__seed0", "walker2d-medium__cgm-a__seed0",
         "hopper-medium-replay__cgm-a__seed1", "walker2d-medium__cgm-a__seed1"]
     assert len(G.select(s, None)) == 12
+    assert [t.id for t in G.select(s, {"algo": ["dt"], "variant": ["full"], "seed": ["0"]})] == [
+        "hopper-medium-replay__dt__seed0", "walker2d-medium__dt__seed0"]
 
 
 @pytest.mark.parametrize("items, message", [
@@ -89,9 +91,10 @@ def test_only_selects_a_part_of_the_grid_in_grid_order():
     (["algo=iql"], r"--only algo: 'iql' is not in the spec; the spec's values: cgm, dt"),
     (["seed=one"], r"--only seed: seeds are integers, got \['one'\]"),
     (["seed=5"], r"--only seed: 5 is not in the spec; the spec's values: 0, 1"),
+    (["algo=dt", "variant=a"], r"no trial of 't' has all of these \(variants other than 'full' apply to cgm, cgm-noae"),
 ])
 def test_a_bad_only_names_what_is_wrong_and_what_is_allowed(items, message):
-    s = spec(algos=["cgm", "dt"], seeds=[0, 1])
+    s = spec(algos=["cgm", "dt"], seeds=[0, 1], variants=["full", "a"])
     with pytest.raises(ValueError, match=message):
         G.select(s, G.parse_only(items))
 

@@ -46,6 +46,8 @@ def test_curve_score_is_the_mean_of_the_last_points():
     assert R.curve_score(curve, last=10) == pytest.approx(12.6)
     with pytest.raises(ValueError, match="no points"):
         R.curve_score([])
+    with pytest.raises(ValueError, match="last must be"):
+        R.curve_score(curve, last=0)
 
 
 def test_env_averages_need_every_dataset_of_the_env(store):

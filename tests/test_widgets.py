@@ -125,10 +125,13 @@ def test_a_slider_move_updates_the_live_figure_in_place():
     lam.sliders["lam"].value = 0.5
     assert lam._image.value != before and lam._image.value[:8] == b"\x89PNG\r\n\x1a\n"
     assert lam._live[0] is fig and len(fig.axes) == n_axes  # the same figure, no new axes
-    view = W.lambda_view(lam.inputs, 0.5, lam.values()["episode"])
-    assert arts["dot_b"].get_ydata()[0] == pytest.approx(view["bias"] ** 2)  # the marker sits on the curve
+    # the markers sit on the drawn curves: the sweep's point at λ = 0.5 (its 11th of 21)
+    assert lam.sweep["lam"][10] == 0.5
+    assert arts["dot_b"].get_ydata()[0] == pytest.approx(lam.sweep["bias"][10] ** 2)
+    assert arts["dot_v"].get_ydata()[0] == pytest.approx(lam.sweep["variance"][10])
     assert arts["vline"].get_xdata()[0] == 0.5
-    assert np.array_equal(arts["trace"].get_ydata(), view["trace"])
+    ep = lam.inputs.dataset.episode_slices()[lam.values()["episode"]]
+    assert np.array_equal(arts["trace"].get_ydata(), lam.inputs.advantages(0.5)[ep])
 
 
 def test_sigma2_explorer_draws_the_fitted_predictor_as_bin_means():

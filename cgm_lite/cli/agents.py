@@ -79,7 +79,12 @@ def _train_command(args) -> int:
 
 
 def run_config(args):
-    """The run's config: the preset and recipe of ``--algo``, the flags on top, ``--quick``'s length."""
+    """The run's config: the preset and recipe of ``--algo``, the flags on top, ``--quick``'s length.
+    Every setting is checked here, before any work."""
+    if args.eval_every < 0:
+        raise ValueError(f"--eval-every must be >= 0 (0: no learning curve), got {args.eval_every}")
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be >= 1 (evaluation episodes), got {args.episodes}")
     changes = config_changes(args)
     if args.quick and "steps" not in changes.get("train", {}):
         changes.setdefault("train", {})["steps"] = QUICK_STEPS
@@ -91,8 +96,6 @@ def _train(args, ds=None):
     if args.quick:
         print(f"--quick: {cfg.train.steps} updates, a demo: the agent is NOT trained to convergence (the "
               f"{args.preset} preset trains {preset(args.preset, args.algo).train.steps}; see README)")
-    if args.eval_every < 0:
-        raise ValueError(f"--eval-every must be >= 0 (0: no learning curve), got {args.eval_every}")
     ds = load_dataset(args.dataset, size=args.size, seed=0) if ds is None else ds
     size = f"-{args.size}" if args.size else ""
     out = args.out or Path("runs") / f"{args.dataset}{size}-{args.algo}-{args.preset}-seed{args.seed}"
@@ -123,7 +126,9 @@ def pipeline_stages(args, cfg) -> list[tuple[str, str | None, float]]:
     n = sum(k for _, k in recipe(args.dataset, args.size, 0)["segments"])  # transitions
     cached = cache_path(args.dataset, args.size, 0).exists()
     updates = cfg.train.steps
-    per_update = SECONDS_PER_UPDATE["windows" if ALGOS[args.algo].batches == "windows" else args.algo]
+    # an algo without a measured cost is estimated like the dearest MLP agent until its own rate shows
+    per_update = SECONDS_PER_UPDATE.get("windows" if ALGOS[args.algo].batches == "windows" else args.algo,
+                                        max(SECONDS_PER_UPDATE.values()))
     evals = updates // args.eval_every if args.eval_every else 0
     episode = args.episodes * 1000 * SECONDS_PER["episode step"]  # at most 1000 steps an episode
     stages = [("dataset", "generating", 0.0 if cached else n * SECONDS_PER["transition generated"])]
@@ -155,9 +160,8 @@ def _pipeline(args):
         _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=EVAL_SEED, sequential=False,
                                      json=out / "evaluation.json"), quiet=True)
         display.start("report")
-        stages = [{"stage": name, "seconds": round(display.actual.get(name, time.time() - display.started), 1)}
-                  for name in display.names[:-1]]
-    summary = write_report(out, args, stages, time.time() - t0)
+        stages = [{"stage": name, "seconds": round(display.actual[name], 1)} for name in display.names[:-1]]
+        summary = write_report(out, args, stages, time.time() - t0)
     sc = summary["score"]
     print(f"[pipeline] {args.algo} on {args.dataset}: normalised {sc['normalized_mean']:.1f} +- "
           f"{sc['normalized_std']:.1f} over {sc['episodes']} episodes after {summary['updates']} updates, "

@@ -9,24 +9,20 @@ env at once, averaging part of an env's levels, and taking the best point of the
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from cgm_lite.data.regenerated import parse_name
 from cgm_lite.experiments.grid import RESULTS_ROOT, GridSpec, Trial
-from cgm_lite.experiments.results import env_averages
+from cgm_lite.experiments.results import env_averages, load_results
 from cgm_lite.exercises.answers import call
 
 
-def _mistakes(folder: Path, env: str, column: str) -> dict[str, float]:
+def _mistakes(spec: GridSpec, results_root, env: str, column: str) -> dict[str, float]:
     """What the usual wrong readings of the store give for ``env``: {mistake: value}."""
     per_ds: dict[str, list[dict]] = {}
-    for path in sorted(folder.glob("*.json")):
-        r = json.loads(path.read_text())
-        if "trial" not in r:
-            continue
+    for r in load_results(spec, results_root).values():
         t = Trial(**r["trial"])
         if parse_name(t.dataset)[0] == env and t.column == column:
             per_ds.setdefault(t.dataset, []).append(r)
@@ -59,7 +55,7 @@ def check_env_average(answer, spec: GridSpec, column: str, results_root: str | P
             raise AssertionError(f"{env}: return a number (or None), got {type(got).__name__}") from None
         if abs(got - want) <= 1e-6 * max(1.0, abs(want)):
             continue
-        wrong = _mistakes(folder, env, column)
+        wrong = _mistakes(spec, results_root, env, column)
         if "best" in wrong and abs(got - wrong["best"]) < 1e-6 and abs(wrong["best"] - want) > 1e-6:
             hint = "that is the best point of each curve; the score is the last point (`score.normalized_mean`)"
         elif "pooled" in wrong and abs(got - wrong["pooled"]) < 1e-6:

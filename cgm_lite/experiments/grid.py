@@ -169,7 +169,7 @@ def select(spec: GridSpec, only: dict | None) -> list[Trial]:
     order; ``None`` or ``{}`` is the whole grid. A key or value the spec does not have is refused, naming it
     and listing what the spec allows (a part of the grid, never a trial outside it)."""
     chosen = trials(spec)
-    allowed = {"dataset": spec.datasets, "algo": spec.algos, "variant": spec.variants, "seed": spec.seeds}
+    allowed = {key: list(dict.fromkeys(getattr(t, key) for t in chosen)) for key in SELECT_KEYS}
     for key, values in (only or {}).items():
         if key not in allowed:
             raise ValueError(f"--only: unknown key {key!r}; valid keys: {', '.join(SELECT_KEYS)}")
@@ -183,6 +183,9 @@ def select(spec: GridSpec, only: dict | None) -> list[Trial]:
                 raise ValueError(f"--only {key}: {v!r} is not in the spec; the spec's values: "
                                  f"{', '.join(map(str, allowed[key]))}")
         chosen = [t for t in chosen if getattr(t, key) in values]
+    if not chosen:
+        raise ValueError(f"--only {only}: no trial of {spec.name!r} has all of these (variants other than "
+                         f"'{FULL}' apply to {', '.join(CGM_ALGOS)} only)")
     return chosen
 
 

@@ -19,6 +19,7 @@ import numpy as np
 
 from cgm_lite.data.regenerated import ROOT, parse_name
 from cgm_lite.experiments.grid import RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec, mean_std, read_result, trials
+from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
            "best_per_row", "table3_markdown"]
@@ -57,6 +58,7 @@ def curve_score(curve: list[dict], last: int = 4) -> float:
     score, less of a lottery than the last point alone when a curve swings between evaluations."""
     if not curve:
         raise ValueError("curve_score: the curve has no points")
+    check_arg("last", last, integer=True, lo=1, what="how many of the curve's last points to average")
     return float(np.mean([p["normalized_mean"] for p in curve[-last:]]))
 
 

@@ -9,8 +9,10 @@ Built only from the library: ``load_dataset`` (a dataset missing from the cache 
 stage shown), ``fit_value`` / ``relabel`` / ``fit_predictor`` (the advantage stage of the lesson preset on
 ``size`` transitions), the three explorers of :mod:`cgm_lite.view.widgets`, and for the rollout panel a
 checkpoint's agent, ``evaluate`` (one episode, its normalised score), an off-screen MuJoCo video and the
-meshcat view. Long actions (a new dataset, an episode) run in a background thread with a progress bar
-and a status line, so the page stays live; a click while one runs is ignored and said so.
+meshcat view. Long actions after the page is up (another dataset, an episode) run in a background thread
+with a progress bar and a status line, so the page stays live; the controls are disabled meanwhile and a
+click that still arrives is ignored and said so. The first dataset is loaded before the page shows
+(Voilà shows its spinner meanwhile).
 """
 from __future__ import annotations
 
@@ -80,16 +82,19 @@ class Dashboard:
         self.page = w.VBox([w.HTML(STYLE + "<h2>CGM workbook: the instructor's page</h2>"),
                             w.HBox([self.datasets, self.progress, self.status]), self.card, self.tabs])
         self.page.add_class("cgm-dash")
-        self.datasets.observe(lambda change: self.start(self.load, change["new"]), names="value")
+        self.loaded: str | None = None  # the dataset the explorers show
+        self.datasets.observe(self._on_dataset, names="value")
         self.run_button.on_click(lambda _: self.start(self.run_episode))
         self.load(dataset)  # the first dataset before the page shows
 
     # -- long actions
     def start(self, fn, *args) -> bool:
-        """Run ``fn`` in a background thread unless one runs already (then the click is ignored)."""
+        """Run ``fn`` in a background thread unless one runs already (then the click is ignored). The
+        controls are disabled while it runs."""
         if not self.busy.acquire(blocking=False):
             self.say("busy: the current action is still running; that click was ignored")
             return False
+        self.datasets.disabled = self.run_button.disabled = self.agent_choice.disabled = True
 
         def work():
             try:
@@ -97,6 +102,7 @@ class Dashboard:
             except Exception as e:  # noqa: BLE001 - shown in the page, the page stays usable
                 self.say(f"<b>error</b>: {escape(str(e))}")
             finally:
+                self.datasets.disabled = self.run_button.disabled = self.agent_choice.disabled = False
                 self.busy.release()
         self.thread = threading.Thread(target=work, daemon=True)
         self.thread.start()
@@ -108,6 +114,12 @@ class Dashboard:
     def step(self, i: int, n: int, text: str) -> None:
         self.progress.max, self.progress.value = n, i
         self.say(text)
+
+    def _on_dataset(self, change) -> None:
+        if change["new"] == self.loaded:
+            return
+        if not self.start(self.load, change["new"]):
+            self.datasets.value = self.loaded  # the chooser keeps saying what the page shows
 
     # -- the dataset and the explorers
     def load(self, name: str) -> None:
@@ -139,7 +151,7 @@ class Dashboard:
         for box, ex, text in zip(self.explorers, (lam, sigma, sigma2), texts):
             box.children = [w.HTML(text), ex.widget]
         self.lam, self.sigma, self.sigma2 = lam, sigma, sigma2
-        self.ds = ds
+        self.ds, self.loaded = ds, name
         self.card.value = (f"<b>{name}</b> ({ds.env_id}): {len(ds):,} transitions, {len(ds.episode_slices()):,} episodes, "
                            f"mean episode return {float(np.mean(ds.episode_returns())):.1f}; V, GAE and c(s) with "
                            "the lesson preset")
@@ -151,35 +163,36 @@ class Dashboard:
         if not self.checkpoints:
             self.say("no checkpoint under data/checkpoints/")
             return
-        path = self.checkpoints[self.agent_choice.value]
-        agent = load_agent(path)
+        choice = self.agent_choice.value  # read once: the label of everything below
+        agent = load_agent(self.checkpoints[choice])
         if self.ds is not None and agent.env_id != self.ds.env_id:
-            self.say(f"<b>{escape(self.agent_choice.value)}</b> acts in {agent.env_id}, the chosen dataset "
-                     f"{escape(self.datasets.value)} is {self.ds.env_id}: choose a dataset of {agent.env_id} "
-                     "(or another agent)")
+            self.say(f"<b>{escape(choice)}</b> acts in {agent.env_id}, the chosen dataset {escape(str(self.loaded))} "
+                     f"is {self.ds.env_id}: choose a dataset of {agent.env_id} (or another agent)")
             return
-        self.step(0, 3, f"{self.agent_choice.value}: running one episode")
+        self.step(0, 3, f"{choice}: running one episode")
         t0 = time.time()
         res = evaluate(agent, episodes=1, seed=self.episode_seed, record_states=True)
-        self.score.value = (f"<b>{escape(self.agent_choice.value)}</b>: normalised score "
-                            f"<b>{res.normalized[0]:.1f}</b> (return {res.returns[0]:.1f}, {int(res.lengths[0])} "
-                            f"steps, {time.time() - t0:.1f} s)")
+        self.score.value = (f"<b>{escape(choice)}</b>: normalised score <b>{res.normalized[0]:.1f}</b> (return "
+                            f"{res.returns[0]:.1f}, {int(res.lengths[0])} steps, {time.time() - t0:.1f} s)")
         qpos = res.qpos[0]
         env = make_env(agent.env_id)
-        model = env.unwrapped.model
-        out = Path(tempfile.mkdtemp(prefix="cgm-dashboard-"))
-        self.step(1, 3, f"{self.agent_choice.value}: rendering the video")
-        if render.available():
-            frames = render.render_states(model, qpos[::2], width=400, height=300)
-            video = render.save_video(frames, out / "rollout.mp4", fps=max(1, round(0.5 / env.unwrapped.dt)))
-            self.video.value = render.show_video(video, width=400)._repr_html_()
-        else:
-            self.video.value = "video unavailable here (no off-screen OpenGL): see `python -m cgm_lite doctor`"
-        self.step(2, 3, f"{self.agent_choice.value}: building the 3-D view")
-        page = meshcat_view.export_html(model, qpos[::2], out / "scene.html", fps=0.5 / env.unwrapped.dt)
-        self.scene.value = meshcat_view.show(page, height=420).data.replace("width: 100%", "width: 560px", 1)
-        env.close()
-        self.step(3, 3, f"{self.agent_choice.value}: done")
+        try:
+            model, fps = env.unwrapped.model, 0.5 / env.unwrapped.dt  # every 2nd state, in real time
+            with tempfile.TemporaryDirectory(prefix="cgm-dashboard-") as tmp:  # the page embeds both files
+                out = Path(tmp)
+                self.step(1, 3, f"{choice}: rendering the video")
+                if render.available():
+                    frames = render.render_states(model, qpos[::2], width=400, height=300)
+                    video = render.save_video(frames, out / "rollout.mp4", fps=max(1, round(fps)))
+                    self.video.value = render.show_video(video, width=400)._repr_html_()
+                else:
+                    self.video.value = "video unavailable here (no off-screen OpenGL): see `python -m cgm_lite doctor`"
+                self.step(2, 3, f"{choice}: building the 3-D view")
+                page = meshcat_view.export_html(model, qpos[::2], out / "scene.html", fps=fps)
+                self.scene.value = meshcat_view.show(page, height=420).data.replace("width: 100%", "width: 560px", 1)
+        finally:
+            env.close()
+        self.step(3, 3, f"{choice}: done")
 
     def _ipython_display_(self):
         from IPython.display import display
