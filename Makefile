@@ -24,7 +24,7 @@ test: setup
 
 # Re-execute every notebook in place (what you commit; CI repeats this run under nbval).
 notebooks: setup
-	cd notebooks && for nb in [0-9]*.ipynb; do echo "== $$nb"; ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace --ExecutePreprocessor.timeout=600 "$$nb" || exit 1; done
+	cd notebooks && for nb in [0-9]*.ipynb dashboard.ipynb; do echo "== $$nb"; ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace --ExecutePreprocessor.timeout=600 "$$nb" || exit 1; done
 
 # The student edition: solutions (nbgrader markers) replaced by nbgrader's stub, outputs cleared.
 student: setup

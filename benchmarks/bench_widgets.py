@@ -26,8 +26,7 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from cgm_lite.advantage import gae, predictor, value  # noqa: E402
-from cgm_lite.config import GAEConfig, preset  # noqa: E402
+from cgm_lite.config import preset  # noqa: E402
 from cgm_lite.data import load_dataset  # noqa: E402
 from cgm_lite.utils import write_result  # noqa: E402
 from cgm_lite.view import widgets  # noqa: E402
@@ -59,17 +58,12 @@ def main(argv=None):
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
     ds = load_dataset("hopper-medium-replay", size=args.size, progress=False)
-    V = value.fit_value(ds, preset("lesson").value, progress=False).model
-    inputs = widgets.AdvantageInputs(ds, V, gamma=0.99)
-    d_ae = gae.relabel(ds, V, GAEConfig())
-    c = predictor.fit_predictor(d_ae, preset("lesson").predictor, progress=False).model.predict(ds.observations)
-    v = V.predict(ds.observations)
-    returns = gae.returns_to_go(ds.rewards * V.reward_scale, ds.terminals, ds.timeouts, gamma=0.99)
-    x = returns[np.r_[0, np.flatnonzero(ds.episode_ends)[:-1] + 1]]
-    cases = {"lambda": (lambda: widgets.LambdaExplorer(inputs, lam=0.0), "lam", np.linspace(0.05, 1, args.moves)),
-             "sigma": (lambda: widgets.expectile_explorer(x, 0.5), "sigma", np.linspace(0.1, 0.95, args.moves)),
-             "sigma2": (lambda: widgets.sigma2_explorer(v, d_ae.advantages, 0.98, fitted=c), "sigma2",
-                        np.linspace(0.5, 0.99, args.moves))}
+    cfg = preset("lesson")
+    data = widgets.explorer_data(ds, cfg)
+    moves = {"lam": np.linspace(0.05, 1, args.moves), "sigma": np.linspace(0.1, 0.95, args.moves),
+             "sigma2": np.linspace(0.5, 0.99, args.moves)}
+    cases = {name: (lambda i=i: widgets.explorers(data, cfg)[i], slider, moves[slider])
+             for i, (name, slider) in enumerate((("lambda", "lam"), ("sigma", "sigma"), ("sigma2", "sigma2")))}
     rows = []
     for name, (make, slider, values) in cases.items():
         ex = make()

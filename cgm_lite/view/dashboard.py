@@ -25,15 +25,12 @@ from pathlib import Path
 import ipywidgets as w
 import numpy as np
 
-from cgm_lite.advantage.gae import relabel, returns_to_go
-from cgm_lite.advantage.predictor import fit_predictor
-from cgm_lite.advantage.value import fit_value
 from cgm_lite.config import preset
 from cgm_lite.data.regenerated import NAMES, ROOT, cache_path, load_dataset, recipe
 from cgm_lite.experiments.pipeline import EVAL_SEED, load_agent
 from cgm_lite.experiments.rollout import evaluate, make_env
 from cgm_lite.view import meshcat_view, render
-from cgm_lite.view.widgets import AdvantageInputs, ExpectileExplorer, LambdaExplorer, Sigma2Explorer
+from cgm_lite.view.widgets import explorer_data, explorers
 
 CHECKPOINTS = ROOT / "data" / "checkpoints"
 STYLE = """<style>
@@ -129,19 +126,8 @@ class Dashboard:
         self.step(0, 5, f"{name}: " + ("loading" if cached else f"generating {n:,} transitions (first use)"))
         ds = load_dataset(name, size=self.size, progress=False)
         cfg = preset("lesson")
-        self.step(1, 5, f"{name}: fitting V (Eq. 4-5, {cfg.value.steps:,} updates, ~10 s)")
-        V = fit_value(ds, cfg.value, progress=False).model
-        self.step(2, 5, f"{name}: relabelling with GAE (Eq. 6)")
-        d_ae = relabel(ds, V, cfg.gae)
-        self.step(3, 5, f"{name}: fitting c(s) (Eq. 7, {cfg.predictor.steps:,} updates)")
-        c = fit_predictor(d_ae, cfg.predictor, progress=False).model.predict(ds.observations)
-        self.step(4, 5, f"{name}: drawing")
-        v = V.predict(ds.observations)
-        first = np.r_[0, np.flatnonzero(ds.episode_ends)[:-1] + 1]
-        returns = returns_to_go(ds.rewards * V.reward_scale, ds.terminals, ds.timeouts, gamma=cfg.value.gamma)
-        lam, sigma, sigma2 = (LambdaExplorer(AdvantageInputs(ds, V, cfg.value.gamma), lam=cfg.gae.lam),
-                              ExpectileExplorer(returns[first], sigma=cfg.value.sigma),
-                              Sigma2Explorer(v, d_ae.advantages, sigma2=cfg.predictor.sigma2, fitted=c))
+        data = explorer_data(ds, cfg, lambda i, n, text: self.step(i, n, f"{name}: {text}"))
+        lam, sigma, sigma2 = explorers(data, cfg)
         texts = ("λ mixes the one-step TD error (λ = 0) and the Monte-Carlo advantage (λ = 1): left, the labels "
                  "along one episode; right, their bias² and variance over the whole dataset.",
                  "σ tilts the squared loss: the σ-expectile of the episodes' first-state returns walks from "

@@ -13,8 +13,9 @@ import numpy as np
 from IPython.display import display
 
 from cgm_lite.advantage.expectile import check_sigma, expectile, expectile_loss
-from cgm_lite.advantage.gae import gae, predict_values
-from cgm_lite.advantage.predictor import binned_expectile, quantile_bins
+from cgm_lite.advantage.gae import gae, predict_values, relabel, returns_to_go
+from cgm_lite.advantage.predictor import binned_expectile, fit_predictor, quantile_bins
+from cgm_lite.advantage.value import fit_value
 from cgm_lite.data.dataset import OfflineDataset
 
 # ----------------------------------------------------------------------------- lambda
@@ -272,7 +273,7 @@ class ExpectileExplorer(_Explorer):
     def _build(self, fig):
         ax = fig.subplots(1, 2)
         a = {"ax": ax}
-        u = np.linspace(-2.0, 2.0, 201)
+        u = expectile_view(self.samples, 0.5)["u"]  # the view's grid of u
         a["loss"], = ax[0].plot(u, expectile_loss(u, 0.5), label="L_σ, the slider's σ")
         ax[0].plot(u, expectile_loss(u, 0.5), color="0.7", ls="--", label="σ = 0.5 (½ u²)")
         ax[0].set(xlabel="u = target − prediction", ylim=(0, 4.2))
@@ -334,6 +335,33 @@ class Sigma2Explorer(_Explorer):
         a["c"].set_ydata(v["c"])
         a["ax"].set_title(f"Eq. 7 per bin, σ2 = {sigma2:.3f}: {100 * v['above']:.1f}% of the labels lie above c")
         return False
+
+
+def explorer_data(dataset: OfflineDataset, cfg, step=None) -> dict:
+    """What the three explorers show for ``dataset`` with the config ``cfg`` (a RunConfig): V fitted
+    (Eq. 4-5), the GAE labels (Eq. 6), c(s) fitted (Eq. 7), the first-state returns of the episodes.
+    ``step(i, n, text)``, if given, is told each stage as it starts (the dashboard's progress)."""
+    say = step or (lambda i, n, text: None)
+    say(1, 5, f"fitting V (Eq. 4-5, {cfg.value.steps:,} updates)")
+    V = fit_value(dataset, cfg.value, progress=False).model
+    say(2, 5, "relabelling with GAE (Eq. 6)")
+    d_ae = relabel(dataset, V, cfg.gae)
+    say(3, 5, f"fitting c(s) (Eq. 7, {cfg.predictor.steps:,} updates)")
+    c = fit_predictor(d_ae, cfg.predictor, progress=False).model.predict(dataset.observations)
+    say(4, 5, "drawing")
+    returns = returns_to_go(dataset.rewards * V.reward_scale, dataset.terminals, dataset.timeouts,
+                            gamma=cfg.value.gamma)
+    first = [sl.start for sl in dataset.episode_slices()]
+    return {"inputs": AdvantageInputs(dataset, V, cfg.value.gamma), "first_returns": returns[first],
+            "values": d_ae.values, "advantages": d_ae.advantages, "fitted": c}
+
+
+def explorers(data: dict, cfg) -> tuple[LambdaExplorer, ExpectileExplorer, Sigma2Explorer]:
+    """The λ, σ and σ2 explorers of :func:`explorer_data`'s ``data``, at ``cfg``'s values (new ones each
+    call)."""
+    return (LambdaExplorer(data["inputs"], lam=cfg.gae.lam),
+            ExpectileExplorer(data["first_returns"], sigma=cfg.value.sigma),
+            Sigma2Explorer(data["values"], data["advantages"], sigma2=cfg.predictor.sigma2, fitted=data["fitted"]))
 
 
 def lambda_explorer(dataset: OfflineDataset, value_fn, gamma: float = 0.99, lam: float = 0.0,
