@@ -13,7 +13,9 @@ def test_package_reexports_only_the_loader():
     assert "hopper-medium-replay" in data.NAMES and len(data.LOCOMOTION_NAMES) == 15
     assert data.MAZE_NAMES == ("pointmaze-umaze", "pointmaze-umaze-dense", "pointmaze-medium",
                                "pointmaze-medium-dense", "pointmaze-large", "pointmaze-large-dense")
-    assert data.NAMES == data.LOCOMOTION_NAMES + data.MAZE_NAMES
+    assert data.ANTMAZE_NAMES == ("antmaze-umaze", "antmaze-umaze-diverse", "antmaze-medium-play",
+                                  "antmaze-medium-diverse")
+    assert data.NAMES == data.LOCOMOTION_NAMES + data.MAZE_NAMES + data.ANTMAZE_NAMES
 
 
 @pytest.fixture()

@@ -132,7 +132,10 @@ class OfflineDataset:
                "terminals": int(self.terminals.sum()), "timeouts": int(self.timeouts.sum()),
                "return_mean": float(rets.mean()), "return_std": float(rets.std()),
                "return_min": float(rets.min()), "return_max": float(rets.max())}
-        if self.env_id is not None and has_reference(self.env_id):
+        if self.env_id is not None and self.env_id.startswith("AntMaze"):
+            # the test's return is the success (0/1); a stored episode's is the steps spent at the goal
+            out["success_rate"] = float((rets > 0).mean())
+        elif self.env_id is not None and has_reference(self.env_id):
             norm = normalized_score(self.env_id, rets)
             out["normalized_mean"], out["normalized_std"] = float(norm.mean()), float(norm.std())
         return out

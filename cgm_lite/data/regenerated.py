@@ -26,7 +26,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from cgm_lite.data import mazes
+from cgm_lite.data import antmaze, mazes
 from cgm_lite.data.dataset import OfflineDataset
 from cgm_lite.data.policies import BehaviourPolicy, load_policy
 from cgm_lite.glbackend import check_mujoco_importable
@@ -39,8 +39,11 @@ LEVELS = ("random", "medium", "medium-replay", "expert", "medium-expert")
 LOCOMOTION_NAMES = tuple(f"{e}-{lv}" for e in ENVS for lv in LEVELS)
 # PointMaze (cgm_lite/data/mazes.py): a planner + controller stream, sparse or dense reward for the test goal
 MAZE_NAMES = tuple(f"pointmaze-{m}{r}" for m in mazes.MAZE_ENVS for r in ("", "-dense"))
-NAMES = LOCOMOTION_NAMES + MAZE_NAMES
+# AntMaze (cgm_lite/data/antmaze.py): the goal-reaching ant trained here, steered by the same planner
+ANTMAZE_NAMES = tuple(f"antmaze-{n}" for n in antmaze.DATASETS)
+NAMES = LOCOMOTION_NAMES + MAZE_NAMES + ANTMAZE_NAMES
 MAZE_RECIPE = [mazes.P_GAIN, mazes.D_GAIN, mazes.ACTION_NOISE, mazes.GOAL_RADIUS, mazes.EPISODE_STEPS]
+ANTMAZE_RECIPE = [antmaze.EPISODE_STEPS, antmaze.GOAL_RADIUS, antmaze.GOAL_NOISE, antmaze.PLAY_CELLS]
 DEFAULT_SIZE = 200_000
 MAX_SIZE = 1_000_000
 FORMAT_VERSION = 1
@@ -91,6 +94,13 @@ def recipe(name: str, size: int | None = None, seed: int = 0) -> dict:
                 "maze": maze, "reward": "dense" if level.endswith("-dense") else "sparse",
                 "fingerprint": hashlib.sha256(json.dumps([FORMAT_VERSION, name, seed, n, MAZE_RECIPE]).encode())
                 .hexdigest()[:12]}
+    if env == "antmaze":
+        n = int(size or antmaze.DEFAULT_SIZES[level])
+        policy = antmaze.POLICY
+        return {"name": name, "env_id": antmaze.MAZE_ENVS[antmaze.parse(level)[0]], "seed": int(seed),
+                "segments": [(str(policy), n)], "antmaze": level,
+                "fingerprint": hashlib.sha256(json.dumps([FORMAT_VERSION, name, seed, n, ANTMAZE_RECIPE,
+                                                          _file_hash(policy)]).encode()).hexdigest()[:12]}
     table = levels(env)
     snap = lambda key: POLICY_DIR / env / table[key]  # noqa: E731
     if level in ("random", "medium", "expert"):
@@ -168,6 +178,8 @@ def generate(name: str, size: int | None = None, seed: int = 0, progress: bool =
     total = sum(n for _, n in rec["segments"])
     if "maze" in rec:
         return _generate_maze(rec, total, seed, progress)
+    if "antmaze" in rec:
+        return _generate_antmaze(rec, total, seed, progress)
     parts = []
     bar = progress_bar(total, desc=f"generating {name}", disable=not progress)  # lines in a log file
     try:
@@ -196,6 +208,24 @@ def _generate_maze(rec: dict, total: int, seed: int, progress: bool) -> OfflineD
     meta = {"fingerprint": rec["fingerprint"], "seed": seed, "format": FORMAT_VERSION, "segments": [["pointmaze", total]],
             "controller_goals_reached": reached, "test_start_cell": list(start), "test_goal_cell": list(goal),
             "reward": rec["reward"]}
+    return OfflineDataset(**arrays, name=rec["name"], env_id=rec["env_id"], meta=meta)
+
+
+def _generate_antmaze(rec: dict, total: int, seed: int, progress: bool) -> OfflineDataset:
+    check_mujoco_importable()
+    bar = progress_bar(total, desc=f"generating {rec['name']}", disable=not progress)
+    try:
+        arrays = antmaze.generate_antmaze(rec["antmaze"], total, seed, progress=bar)
+    finally:
+        bar.close()
+    stats = {k: int(arrays.pop(k)) for k in ("goals_reached", "flips", "episodes", "episodes_at_test_goal")}
+    level, goals = antmaze.parse(rec["antmaze"])
+    env = antmaze.AntMazeTestEnv(rec["env_id"])
+    start, goal = env.start_cell, env.goal_cell
+    env.close()
+    meta = {"fingerprint": rec["fingerprint"], "seed": seed, "format": FORMAT_VERSION,
+            "segments": [[Path(rec["segments"][0][0]).name, total]], "goals": goals, "reward": "sparse",
+            "test_start_cell": list(start), "test_goal_cell": list(goal)} | stats
     return OfflineDataset(**arrays, name=rec["name"], env_id=rec["env_id"], meta=meta)
 
 
@@ -235,9 +265,9 @@ def check_env_shapes(ds: OfflineDataset) -> None:
     if ds.env_id is None:
         return
     check_mujoco_importable()
-    if ds.env_id.startswith("PointMaze"):
+    if ds.env_id.startswith(("PointMaze", "AntMaze")):
         mazes.register()
-    env = gym.make(ds.env_id)
+    env = antmaze.AntMazeTestEnv(ds.env_id) if ds.env_id in antmaze.LEVEL_OF else gym.make(ds.env_id)
     space = env.observation_space
     o = (space["observation"] if isinstance(space, gym.spaces.Dict) else space).shape[0]
     a = env.action_space.shape[0]

@@ -45,6 +45,8 @@ def env_family(name: str) -> str:
     if name in maze_references():
         return name
     base = name.split("-")[0]
+    if base.startswith("AntMaze_"):  # gymnasium-robotics' AntMaze_UMaze-v5, ...: D4RL's antmaze (success)
+        return "antmaze"
     if base in _GYM_IDS:
         return _GYM_IDS[base]
     if base.lower() in REF_RETURNS:

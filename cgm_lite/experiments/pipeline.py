@@ -23,6 +23,7 @@ from cgm_lite.advantage.value import act_reward_scale, fit_value
 from cgm_lite.agents.registry import algo_spec, build_model
 from cgm_lite.agents.rvs import average_rewards_to_go, target_omega
 from cgm_lite.config import DEFAULT_PRESET, RunConfig, preset
+from cgm_lite.data import antmaze
 from cgm_lite.data.normalizer import ObsNormalizer
 from cgm_lite.data.scores import maze_references
 from cgm_lite.data.transitions import TransitionSampler
@@ -36,6 +37,8 @@ from cgm_lite.utils import atomic_write_bytes, check_arg
 TARGET_RETURN = {"Hopper-v5": 3600.0, "HalfCheetah-v5": 12000.0, "Walker2d-v5": 5000.0}
 # PointMaze tests: the return of the data's planner from the test start (data/mazes.json)
 TARGET_RETURN |= {env_id: planner for env_id, (_, planner) in maze_references().items()}
+# AntMaze tests end with reward 1 at the goal (D4RL's): the return is the success, the target 1
+TARGET_RETURN |= {env_id: 1.0 for env_id in antmaze.LEVEL_OF}
 EVAL_SEED = 100  # evaluation episodes use reset seeds 100, 101, ... (training seeds never reach them)
 EVAL_EPISODES = 10  # episodes of an evaluation (the paper's and ACT's 10)
 

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from cgm_lite.agents.registry import algo_spec
-from cgm_lite.data import mazes
+from cgm_lite.data import antmaze, mazes
 from cgm_lite.data.normalizer import ObsNormalizer
 from cgm_lite.data.scores import normalized_score
 from cgm_lite.glbackend import check_mujoco_importable
@@ -64,9 +64,14 @@ class EvalResult:
 
 
 def make_env(env_id: str) -> gym.Env:
-    """The env an agent is tested in: Gymnasium's MuJoCo env, or the test of a PointMaze dataset
-    (:class:`cgm_lite.data.mazes.MazeTestEnv`: fixed start and goal, the point's state as observation)."""
-    return mazes.MazeTestEnv(env_id) if env_id in mazes.LEVEL_OF else gym.make(env_id)
+    """The env an agent is tested in: Gymnasium's MuJoCo env, or the test of a maze dataset: fixed start
+    and goal, the point's or the ant's state as observation (:class:`cgm_lite.data.mazes.MazeTestEnv`,
+    :class:`cgm_lite.data.antmaze.AntMazeTestEnv`)."""
+    if env_id in mazes.LEVEL_OF:
+        return mazes.MazeTestEnv(env_id)
+    if env_id in antmaze.LEVEL_OF:
+        return antmaze.AntMazeTestEnv(env_id)
+    return gym.make(env_id)
 
 
 @torch.inference_mode()

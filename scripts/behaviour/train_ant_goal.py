@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import sys
@@ -64,6 +63,7 @@ from gymnasium_robotics.envs.maze.ant_maze_v5 import AntMazeEnv  # noqa: E402
 from sbx import SAC  # noqa: E402
 from stable_baselines3.common.callbacks import BaseCallback  # noqa: E402
 
+from cgm_lite.data.antmaze import ant_goal_obs, torso_up_z  # noqa: E402  (the policy's input, shared with the datasets)
 from cgm_lite.data.policies import load_policy, save_policy  # noqa: E402
 from cgm_lite.utils import atomic_write_json  # noqa: E402
 from sac_common import actor_numpy, add_sac_args, check_sac_args, load_resume, refill, save_resume, versions  # noqa: E402  (this folder)
@@ -91,29 +91,6 @@ REWARD_DEFINITION = (
 
 
 # ---------------------------------------------------------------------------------------------- the env
-def heading(qpos: np.ndarray) -> float:
-    """Yaw of the torso's x-axis projected on the floor (qpos[3:7] is the torso quaternion w, x, y, z)."""
-    w, x, y, z = qpos[3:7]
-    return math.atan2(2.0 * (x * y + w * z), 1.0 - 2.0 * (y * y + z * z))
-
-
-def torso_up_z(qpos: np.ndarray) -> float:
-    """World-z component of the torso's z-axis: 1 upright, < 0 upside down."""
-    _, x, y, _ = qpos[3:7]
-    return 1.0 - 2.0 * (x * x + y * y)
-
-
-def ant_goal_obs(maze_obs: np.ndarray, qpos: np.ndarray, goal_xy: np.ndarray) -> np.ndarray:
-    """The policy input from AntMaze's ``obs['observation']``, the sim's qpos and the goal (world xy).
-
-    ``qpos[:2]`` is the ant's xy (AntMaze's ``achieved_goal``) and ``qpos[3:7]`` its orientation."""
-    dx, dy = np.asarray(goal_xy, dtype=np.float64) - qpos[:2]
-    yaw = heading(qpos)
-    c, s = math.cos(yaw), math.sin(yaw)
-    rel = (c * dx + s * dy, -s * dx + c * dy)
-    return np.concatenate([maze_obs[:PROPRIO], rel]).astype(np.float32)
-
-
 class AntGoalEnv(gym.Env):
     """gymnasium-robotics' AntMaze (v5) ant in an open arena, with a goal the policy must walk to.
 
@@ -168,7 +145,7 @@ class AntGoalEnv(gym.Env):
         return float(np.linalg.norm(self.goal - self.sim.data.qpos[:2]))
 
     def _obs(self) -> np.ndarray:
-        return ant_goal_obs(self._maze_obs, self.sim.data.qpos, self.goal)
+        return ant_goal_obs(self.sim.data.qpos, self.sim.data.qvel, self.goal)
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
