@@ -23,9 +23,31 @@ def dataset_table() -> str:
     rows = ["| dataset | transitions | episodes | normalised return of its episodes | D4RL's size |",
             "|---|---|---|---|---|"]
     for name, c in cards.items():
+        if "normalized_mean" not in c:  # a maze: maze_dataset_table
+            continue
         level = name.split("-", 1)[1]
         rows.append(f"| {name} | {c['transitions']:,} | {c['episodes']:,} | {c['normalized_mean']:.1f} +- "
                     f"{c['normalized_std']:.1f} | {D4RL_SIZE[level]} |")
+    return "\n".join(rows)
+
+
+def maze_dataset_table() -> str:
+    """The maze datasets' table from data/datasets.json: how often the data's episodes reach the test goal."""
+    cards = json.loads((ROOT / "data" / "datasets.json").read_text())
+    rows = ["| dataset | transitions | episodes | episodes with reward (at the test goal) | test start -> goal "
+            "(cell) | the controller |", "|---|---|---|---|---|---|"]
+    for name, c in cards.items():
+        if "share_with_reward" not in c:
+            continue
+        if "flips" in c:
+            what = ("every episode sent from the test start to the test goal" if c["goals"] == "fixed" else
+                    f"{c['goals']} goals, {c['goals_reached']:,} reached")
+            ctrl = f"ant: {what}; {c['flips']} episodes ended by a fall"
+        else:
+            ctrl = f"point: {c['controller_goals_reached']:,} random goals reached"
+        rows.append(f"| {name} | {c['transitions']:,} | {c['episodes']:,} | {c['episodes_with_reward']:,} "
+                    f"({100 * c['share_with_reward']:.0f} %) | {tuple(c['test_start_cell'])} -> "
+                    f"{tuple(c['test_goal_cell'])} | {ctrl} |")
     return "\n".join(rows)
 
 
@@ -86,5 +108,5 @@ def experiment_tables() -> str:
 
 
 if __name__ == "__main__":
-    print(dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), sep="\n\n")
+    print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), sep="\n\n")
     sys.exit(0)

@@ -133,3 +133,56 @@ def test_an_agent_is_evaluated_in_the_maze_test(tmp_path):
     lo, hi = maze_references()["PointMaze_UMaze-v3"]
     assert res.lengths.tolist() == [300, 300]
     np.testing.assert_allclose(res.normalized, 100 * (res.returns - lo) / (hi - lo))
+
+
+class UMazeGeometry:  # gymnasium-robotics' 5 x 5 U-maze of PointMaze (1 m cells, centred)
+    maze_map, maze_size_scaling, x_map_center, y_map_center = UMAZE, 1.0, 2.5, 2.5
+
+    @staticmethod
+    def cell_rowcol_to_xy(rc):
+        return np.array([(rc[1] + 0.5) - 2.5, 2.5 - (rc[0] + 0.5)])
+
+
+def test_cells_of_inverts_the_cell_centres():
+    mazes.register()
+    import gymnasium as gym
+    maze = gym.make("PointMaze_Medium-v3").unwrapped.maze
+    cells = np.array(mazes.free_cells(maze.maze_map))
+    xy = np.stack([maze.cell_rowcol_to_xy(c) for c in cells]) + 0.3  # off-centre, still inside
+    np.testing.assert_array_equal(mazes.cells_of(maze, xy), cells)
+    pts = np.random.default_rng(0).uniform(-4, 4, (200, 2))  # anywhere, walls too: gymnasium-robotics' own
+    np.testing.assert_array_equal(mazes.cells_of(maze, pts), [maze.cell_xy_to_rowcol(p) for p in pts])
+
+
+def test_start_to_goal_episodes_by_hand():
+    from cgm_lite.data.dataset import OfflineDataset
+    start, goal = (1, 1), UMazeGeometry.cell_rowcol_to_xy((3, 1))
+    s = UMazeGeometry.cell_rowcol_to_xy
+    # episode 0: start -> goal; episode 1: goal first, then start (wrong order); episode 2: never at the start
+    xy = np.array([s((1, 1)), s((1, 2)), goal, goal, s((1, 1)), s((1, 3)), s((3, 3)), goal], np.float32)
+    nxt = np.concatenate([xy[1:], xy[-1:]])
+    ds = OfflineDataset(observations=np.c_[xy, np.zeros((8, 2))].astype(np.float32), actions=np.zeros((8, 2), np.float32),
+                        rewards=np.zeros(8, np.float32), next_observations=np.c_[nxt, np.zeros((8, 2))].astype(np.float32),
+                        terminals=np.zeros(8, bool), timeouts=np.array([0, 0, 1, 0, 1, 0, 0, 1], bool))
+    nxt_ep1 = ds.next_observations[4, :2].copy()
+    ds.next_observations[4, :2] = s((1, 2))  # episode 1 ends by leaving the start cell, not at the goal
+    assert mazes.start_to_goal_episodes(ds, UMazeGeometry, start, goal) == [0]
+    ds.next_observations[4, :2] = nxt_ep1
+    assert mazes.start_to_goal_episodes(ds, UMazeGeometry, start, goal, radius=0.1) == [0]
+
+
+def test_draw_maze_draws_every_wall():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from cgm_lite.view.mazes import draw_labels, draw_maze, draw_paths
+    fig, ax = plt.subplots()
+    draw_maze(ax, UMazeGeometry, start_cell=(1, 1), goal_xy=UMazeGeometry.cell_rowcol_to_xy((3, 1)), radius=0.45)
+    walls = sum(v == 1 for row in UMAZE for v in row)
+    assert len(ax.patches) == walls + 2  # the walls, the start cell's outline, the goal's disc
+    assert ax.get_xlim() == (-2.5, 2.5) and ax.get_ylim() == (-2.5, 2.5)
+    draw_paths(ax, [np.zeros((3, 2)), np.ones((4, 2))])
+    assert len(ax.lines) == 2
+    sc = draw_labels(ax, np.zeros((5, 2)), np.arange(5.0), "labels")
+    assert sc.get_array().tolist() == [0, 1, 2, 3, 4] and ax.get_title() == "labels"
+    plt.close(fig)

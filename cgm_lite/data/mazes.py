@@ -202,3 +202,28 @@ def planner_returns(env_id: str, episodes: int = 10, seed: int = 0) -> dict[str,
             out[kind].append(total)
     env.close()
     return {k: float(np.mean(v)) for k, v in out.items()}
+
+
+def cells_of(maze, xy: np.ndarray) -> np.ndarray:
+    """(row, col) of every position in ``xy`` (N, 2) in a gymnasium-robotics ``maze`` (N, 2): the inverse
+    of ``maze.cell_rowcol_to_xy``, vectorised."""
+    xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    rows = np.floor((maze.y_map_center - xy[:, 1]) / maze.maze_size_scaling).astype(int)
+    cols = np.floor((xy[:, 0] + maze.x_map_center) / maze.maze_size_scaling).astype(int)
+    return np.stack([rows, cols], axis=1)
+
+
+def start_to_goal_episodes(dataset, maze, start_cell, goal_xy, radius: float = GOAL_RADIUS) -> list[int]:
+    """The episodes of ``dataset`` that pass through ``start_cell`` and *later* come within ``radius`` of
+    ``goal_xy``: stored paths that already do the test (the observation's first two numbers are x, y).
+    Stitching matters when there are none: an agent must join pieces of other paths."""
+    found = []
+    for k, sl in enumerate(dataset.episode_slices()):
+        xy = dataset.observations[sl, :2]
+        in_start = np.flatnonzero((cells_of(maze, xy) == np.asarray(start_cell)).all(axis=1))
+        if len(in_start) == 0:
+            continue
+        at_goal = np.flatnonzero(np.linalg.norm(dataset.next_observations[sl, :2] - goal_xy, axis=1) <= radius)
+        if len(at_goal) and at_goal.max() >= in_start.min():
+            found.append(k)
+    return found
