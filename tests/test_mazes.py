@@ -133,6 +133,9 @@ def test_an_agent_is_evaluated_in_the_maze_test(tmp_path):
     lo, hi = maze_references()["PointMaze_UMaze-v3"]
     assert res.lengths.tolist() == [300, 300]
     np.testing.assert_allclose(res.normalized, 100 * (res.returns - lo) / (hi - lo))
+    # success: at the goal at some step, which is exactly a positive return of the sparse reward
+    assert res.success.tolist() == (res.returns > 0).tolist()
+    assert res.summary()["success_rate"] == float((res.returns > 0).mean())
 
 
 class UMazeGeometry:  # gymnasium-robotics' 5 x 5 U-maze of PointMaze (1 m cells, centred)

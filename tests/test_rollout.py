@@ -166,6 +166,7 @@ def test_rvs_loop_keeps_its_target_and_feeds_the_current_state():
     ag = mlp_agent("rvs", target_return=2.5)
     res = evaluate(ag, episodes=2, seed=0, max_steps=5)
     assert len(ag.model.calls) == 5 and res.lengths.tolist() == [5, 5]
+    assert res.success is None and "success_rate" not in res.summary()  # Hopper has no goal to reach
     for s, c in ag.model.calls:
         assert s.shape == (2, 11) and c.shape == (2,)
         assert c.tolist() == [2.5, 2.5]  # omega stays; an RTG loop would subtract the rewards

@@ -254,7 +254,8 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
               "updates": res.steps, "curve": res.curve, "eval_seed": EVAL_SEED,
               "score": {"normalized_mean": last["normalized_mean"], "normalized_std": last["normalized_std"],
                         "return_mean": last["return_mean"], "step": last["step"],
-                        "rule": "last point of the learning curve (no checkpoint selection)"},
+                        "rule": "last point of the learning curve (no checkpoint selection)"}
+                       | ({"success_rate": last["success_rate"]} if "success_rate" in last else {}),
               "times": {"train_seconds": round(state["clock"]["seconds"], 1),
                         "train_cpu_seconds": round(state["clock"]["cpu_seconds"], 1),
                         "this_call_seconds": round(time.time() - t0, 1),

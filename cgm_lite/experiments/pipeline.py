@@ -146,7 +146,8 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
     def score(model, step):
         agent = Agent(algo, model, normalizer, context, dataset.env_id, predictor=predictor, target_return=target)
         s = evaluate(agent, episodes=eval_episodes, seed=EVAL_SEED).summary()
-        return {k: round(s[k], 3) for k in ("normalized_mean", "normalized_std", "return_mean", "length_mean")}
+        keys = ("normalized_mean", "normalized_std", "return_mean", "length_mean", "success_rate")
+        return {k: round(s[k], 3) for k in keys if k in s}  # success_rate: the maze tests only
 
     return train(model, sampler, cfg.train, seed=seed, out_dir=out_dir, progress=progress, extra=extra,
                  stop_after=stop_after, evaluate=score if eval_every else None, eval_every=eval_every)

@@ -56,11 +56,15 @@ class EvalResult:
     normalized: np.ndarray    # D4RL-normalised (E,)
     lengths: np.ndarray       # steps per episode (E,)
     qpos: list | None = None  # per episode (T+1, nq) when record_states=True
+    success: np.ndarray | None = None  # maze tests: whether each episode reached the goal (info["success"])
 
     def summary(self) -> dict:
-        return {"episodes": int(len(self.returns)), "return_mean": float(self.returns.mean()),
-                "return_std": float(self.returns.std()), "normalized_mean": float(self.normalized.mean()),
-                "normalized_std": float(self.normalized.std()), "length_mean": float(self.lengths.mean())}
+        out = {"episodes": int(len(self.returns)), "return_mean": float(self.returns.mean()),
+               "return_std": float(self.returns.std()), "normalized_mean": float(self.normalized.mean()),
+               "normalized_std": float(self.normalized.std()), "length_mean": float(self.lengths.mean())}
+        if self.success is not None:
+            out["success_rate"] = float(self.success.mean())
+        return out
 
 
 def make_env(env_id: str) -> gym.Env:
@@ -114,6 +118,7 @@ def _run(agent: Agent, seeds: list[int], max_steps: int, record_states: bool):
     actions = np.zeros((E, limit + 1, act_dim), np.float32)
     conds = np.zeros((E, limit + 1), np.float32)
     returns, lengths = np.zeros(E), np.zeros(E, np.int64)
+    success, reports_success = np.zeros(E, bool), False
     qpos = [[] for _ in envs]
     for i, (env, sd) in enumerate(zip(envs, seeds)):
         states[i, 0] = env.reset(seed=sd)[0]
@@ -131,7 +136,10 @@ def _run(agent: Agent, seeds: list[int], max_steps: int, record_states: bool):
         a = np.clip(act(agent, states[idx], actions[idx], conds[idx], t), -1.0, 1.0)
         for j, i in enumerate(idx):
             actions[i, t] = a[j]
-            nxt, r, term, trunc, _ = envs[i].step(a[j])
+            nxt, r, term, trunc, info = envs[i].step(a[j])
+            if "success" in info:  # the maze tests: at the goal at this step
+                reports_success = True
+                success[i] |= bool(info["success"])
             returns[i] += r
             lengths[i] += 1
             states[i, t + 1] = nxt
@@ -143,7 +151,8 @@ def _run(agent: Agent, seeds: list[int], max_steps: int, record_states: bool):
                 alive[i] = False
     for env in envs:
         env.close()
-    return returns, lengths, [np.array(q) for q in qpos] if record_states else None
+    return (returns, lengths, [np.array(q) for q in qpos] if record_states else None,
+            success if reports_success else None)
 
 
 def evaluate(agent: Agent, episodes: int = 10, seed: int = 0, batched: bool = True,
@@ -158,11 +167,12 @@ def evaluate(agent: Agent, episodes: int = 10, seed: int = 0, batched: bool = Tr
     agent.model.eval()
     seeds = [seed + i for i in range(episodes)]
     if batched:
-        returns, lengths, qpos = _run(agent, seeds, max_steps, record_states)
+        returns, lengths, qpos, success = _run(agent, seeds, max_steps, record_states)
     else:
         runs = [_run(agent, [s], max_steps, record_states) for s in seeds]
         returns = np.concatenate([r[0] for r in runs])
         lengths = np.concatenate([r[1] for r in runs])
         qpos = [r[2][0] for r in runs] if record_states else None
+        success = None if runs[0][3] is None else np.concatenate([r[3] for r in runs])
     return EvalResult(returns, np.asarray(normalized_score(agent.env_id, returns)).reshape(-1), lengths,
-                      qpos)
+                      qpos, success)
