@@ -84,11 +84,29 @@ def atomic_write_json(path: str | Path, obj) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode())
 
 
+def cpu_description(cpuinfo: str | None = None) -> str:
+    """The CPU's model name and whether it has bf16 matrix units (AMX or AVX512-BF16): bf16 autocast is
+    ~1.25x faster than fp32 with them and several times slower without (measured, README), so every
+    timing says which kind of machine it came from. ``cpuinfo``: the text of /proc/cpuinfo (read if None)."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            return platform.processor() or "unknown CPU"
+    model = next((line.split(":", 1)[1].strip() for line in cpuinfo.splitlines()
+                  if line.startswith("model name")), platform.processor() or "unknown CPU")
+    flags = set(next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines()
+                      if line.startswith("flags")), []))
+    fast = sorted(f for f in flags if f in ("amx_bf16", "avx512_bf16"))
+    return f"{model}, {'bf16 units: ' + ' '.join(fast) if fast else 'no bf16 units'}"
+
+
 def write_result(path: str | Path, result: dict) -> dict:
     """Add where and how a benchmark ran (machine, load, torch threads, command) and write it atomically."""
     import torch  # see set_seed
     result = dict(result) | {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU only, Python {platform.python_version()}",
+        "cpu": cpu_description(),
         "torch_threads": torch.get_num_threads(),
         "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
         "command": "python " + " ".join(sys.argv)}

@@ -134,3 +134,23 @@ def test_the_planner_and_ant_reach_the_umaze_goal():
     reaches the goal in 80-90 % of them, README)."""
     out = antmaze.planner_success("AntMaze_UMaze-v5", episodes=4, seed=1)
     assert out["success_rate"] >= 0.5 and out["mean_steps"] < 700
+
+
+def test_play_starts_avoid_the_test_cells_and_its_goals_hold_the_test_goal():
+    mazes.register()
+    import gymnasium as gym
+    env = gym.make("AntMaze_Medium-v5").unwrapped
+    start, goal = mazes.test_cells(env.maze.maze_map)
+    env.close()
+    free = set(mazes.free_cells(env.maze.maze_map))
+    assert set(antmaze.PLAY_STARTS["medium"]) <= free and set(antmaze.PLAY_GOALS["medium"]) <= free
+    assert start not in antmaze.PLAY_STARTS["medium"] and goal not in antmaze.PLAY_STARTS["medium"]
+    assert goal in antmaze.PLAY_GOALS["medium"]
+
+
+def test_only_a_play_recipe_holds_the_play_lists(monkeypatch):
+    from cgm_lite.data import regenerated
+    before = {n: regenerated.recipe(f"antmaze-{n}")["fingerprint"] for n in antmaze.DATASETS}
+    monkeypatch.setitem(antmaze.PLAY_GOALS, "medium", antmaze.PLAY_GOALS["medium"][:-1])
+    after = {n: regenerated.recipe(f"antmaze-{n}")["fingerprint"] for n in antmaze.DATASETS}
+    assert [n for n in before if before[n] != after[n]] == ["medium-play"]

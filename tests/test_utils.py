@@ -214,3 +214,11 @@ def test_staged_progress_refuses_an_unknown_stage():
     sp = utils.StagedProgress([("a", None, 1.0)], file=io.StringIO(), tty=False)
     with pytest.raises(ValueError, match=r"unknown stage 'b'; the stages: a"):
         sp.start("b")
+
+
+def test_cpu_description_names_the_model_and_the_bf16_units():
+    amx = "processor\t: 0\nmodel name\t: Intel Xeon Platinum 8488C\nflags\t\t: fpu avx2 avx512f amx_bf16 amx_tile\n"
+    old = "processor\t: 0\nmodel name\t: Intel(R) Xeon(R) Processor @ 2.00GHz\nflags\t\t: fpu avx2 avx512f\n"
+    assert utils.cpu_description(amx) == "Intel Xeon Platinum 8488C, bf16 units: amx_bf16"
+    assert utils.cpu_description(old) == "Intel(R) Xeon(R) Processor @ 2.00GHz, no bf16 units"
+    assert "bf16" in utils.cpu_description()  # this machine's, from /proc/cpuinfo

@@ -13,8 +13,9 @@ the ant trained here (``scripts/behaviour/train_ant_goal.py``, snapshot :data:`P
              episode early (a timeout: nothing in the task terminates)
     goals    ``fixed``   every episode from the test start to the test goal (D4RL's "umaze")
              ``diverse`` random start cell, random goal cells, a new one on reaching (D4RL's "diverse")
-             ``play``    starts and goals from a hand-picked list of cells (:data:`PLAY_CELLS`, D4RL's
-                         "play"); neither list holds the test start or the test goal
+             ``play``    starts and goals from hand-picked lists of cells (:data:`PLAY_STARTS`,
+                         :data:`PLAY_GOALS`, D4RL's "play"); no start is the test start or goal, the
+                         test goal is one of the goals (else no step of the data is rewarded)
     reward   sparse, for the maze's one test goal: 1 while the ant's torso is within 0.5 m of it
 
 The test start and goal are those of the PointMaze datasets (``mazes.test_cells``: the two free cells
@@ -45,8 +46,10 @@ EPISODE_STEPS = 1000                        # D4RL's antmaze episodes
 TEST_STEPS = {"umaze": 700, "medium": 1000}  # D4RL's evaluation limits
 GOAL_RADIUS = 0.5                           # D4RL: reward (and success) within 0.5 m of the goal
 GOAL_NOISE = 0.25                           # random goals: cell centre +- 0.25 cell (1 m)
-# D4RL "play": hand-picked cells of the medium maze (row, col); neither the test start (1, 1) nor the test goal (6, 5)
-PLAY_CELLS = {"medium": [(1, 5), (2, 4), (3, 2), (4, 1), (4, 5), (5, 3), (6, 2), (2, 6)]}
+# D4RL "play": hand-picked cells of the medium maze (row, col). Starts: never the test start (1, 1) nor its
+# goal (6, 5); goals: the test goal is one of them, or no stored step would ever be rewarded
+PLAY_STARTS = {"medium": [(1, 5), (2, 4), (3, 2), (4, 1), (4, 5), (5, 3), (6, 2), (2, 6)]}
+PLAY_GOALS = {"medium": [(1, 5), (2, 4), (3, 2), (4, 1), (4, 5), (5, 3), (6, 2), (2, 6), (6, 5)]}
 OBS_DIM = 29                                # qpos (15) + qvel (14)
 LEVEL_OF = {env_id: level for level, env_id in MAZE_ENVS.items()}
 
@@ -125,7 +128,8 @@ def generate_antmaze(name: str, size: int, seed: int = 0, n_envs: int = 8, polic
     start_cell, goal_cell = mazes.test_cells(maze.maze_map)
     test_goal = maze.cell_rowcol_to_xy(np.array(goal_cell))
     cells = mazes.free_cells(maze.maze_map)
-    pool = PLAY_CELLS.get(level, cells) if goals == "play" else cells
+    starts = PLAY_STARTS[level] if goals == "play" else cells
+    targets = PLAY_GOALS[level] if goals == "play" else cells
     quota = [size // len(envs) + (i < size % len(envs)) for i in range(len(envs))]
     keys = ("observations", "actions", "rewards", "next_observations", "terminals", "timeouts")
     buf = [{k: [] for k in keys} for _ in envs]
@@ -135,7 +139,7 @@ def generate_antmaze(name: str, size: int, seed: int = 0, n_envs: int = 8, polic
         if goals == "fixed":
             cell, xy = goal_cell, test_goal.copy()
         else:
-            options = [c for c in pool if c != exclude] or pool
+            options = [c for c in targets if c != exclude] or targets
             cell = options[rng.integers(len(options))]
             xy = maze.cell_rowcol_to_xy(np.array(cell)) + rng.uniform(-GOAL_NOISE, GOAL_NOISE, 2) * maze.maze_size_scaling
         state[i].update(goal_cell=cell, goal=xy, plan=plan(maze, envs[i].ant_env.data.qpos[:2], cell, xy))
@@ -146,7 +150,7 @@ def generate_antmaze(name: str, size: int, seed: int = 0, n_envs: int = 8, polic
         if goals == "fixed":
             cell = start_cell
         else:
-            cell = pool[rng.integers(len(pool))]
+            cell = starts[rng.integers(len(starts))]
         envs[i].reset(seed=int(rng.integers(2**31)), options={"reset_cell": np.array(cell), "goal_cell": np.array(cell)})
         state[i].update(t=0, hit=False)
         new_goal(i, exclude=cell)

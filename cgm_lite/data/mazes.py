@@ -32,7 +32,10 @@ P_GAIN, D_GAIN, ACTION_NOISE, GOAL_RADIUS = 10.0, -1.0, 0.5, 0.45
 
 def register() -> None:
     """Make gymnasium-robotics' envs known to ``gym.make`` (idempotent)."""
-    import gymnasium_robotics
+    import contextlib
+    import io
+    with contextlib.redirect_stderr(io.StringIO()):  # its import prints a notice about Adroit envs (not ours)
+        import gymnasium_robotics
     gym.register_envs(gymnasium_robotics)
 
 

@@ -43,7 +43,7 @@ MAZE_NAMES = tuple(f"pointmaze-{m}{r}" for m in mazes.MAZE_ENVS for r in ("", "-
 ANTMAZE_NAMES = tuple(f"antmaze-{n}" for n in antmaze.DATASETS)
 NAMES = LOCOMOTION_NAMES + MAZE_NAMES + ANTMAZE_NAMES
 MAZE_RECIPE = [mazes.P_GAIN, mazes.D_GAIN, mazes.ACTION_NOISE, mazes.GOAL_RADIUS, mazes.EPISODE_STEPS]
-ANTMAZE_RECIPE = [antmaze.EPISODE_STEPS, antmaze.GOAL_RADIUS, antmaze.GOAL_NOISE, antmaze.PLAY_CELLS]
+ANTMAZE_RECIPE = [antmaze.EPISODE_STEPS, antmaze.GOAL_RADIUS, antmaze.GOAL_NOISE]  # + the play lists (play)
 DEFAULT_SIZE = 200_000
 MAX_SIZE = 1_000_000
 FORMAT_VERSION = 1
@@ -96,10 +96,11 @@ def recipe(name: str, size: int | None = None, seed: int = 0) -> dict:
                 .hexdigest()[:12]}
     if env == "antmaze":
         n = int(size or antmaze.DEFAULT_SIZES[level])
-        policy = antmaze.POLICY
-        return {"name": name, "env_id": antmaze.MAZE_ENVS[antmaze.parse(level)[0]], "seed": int(seed),
+        policy, (maze, goals) = antmaze.POLICY, antmaze.parse(level)
+        plays = [antmaze.PLAY_STARTS[maze], antmaze.PLAY_GOALS[maze]] if goals == "play" else []
+        return {"name": name, "env_id": antmaze.MAZE_ENVS[maze], "seed": int(seed),
                 "segments": [(str(policy), n)], "antmaze": level,
-                "fingerprint": hashlib.sha256(json.dumps([FORMAT_VERSION, name, seed, n, ANTMAZE_RECIPE,
+                "fingerprint": hashlib.sha256(json.dumps([FORMAT_VERSION, name, seed, n, ANTMAZE_RECIPE + plays,
                                                           _file_hash(policy)]).encode()).hexdigest()[:12]}
     table = levels(env)
     snap = lambda key: POLICY_DIR / env / table[key]  # noqa: E731

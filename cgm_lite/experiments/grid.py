@@ -43,7 +43,7 @@ from pathlib import Path
 from cgm_lite.agents.registry import ALGOS
 from cgm_lite.config import ABLATIONS, PRESETS, RunConfig, preset
 from cgm_lite.data.regenerated import NAMES, ROOT, parse_name
-from cgm_lite.utils import atomic_write_bytes, atomic_write_json, check_arg
+from cgm_lite.utils import atomic_write_bytes, atomic_write_json, check_arg, cpu_description
 
 RESULTS_ROOT = ROOT / "data" / "results"
 CACHE_ROOT = ROOT / "cache" / "grid"
@@ -260,7 +260,7 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
                         "train_cpu_seconds": round(state["clock"]["cpu_seconds"], 1),
                         "this_call_seconds": round(time.time() - t0, 1),
                         "this_call_cpu_seconds": round(time.process_time() - c0, 1)},
-              "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1"}
+              "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1", "cpu": cpu_description()}
     atomic_write_json(Path(results_dir) / f"{trial.id}.json", result)
     return result
 
