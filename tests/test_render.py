@@ -61,6 +61,9 @@ def test_doctor_passes_here():
     p = _run(["doctor"])
     assert p.returncode == 0, p.stdout + p.stderr
     assert "rendering        works" in p.stdout
+    from cgm_lite.utils import cpu_description
+    line = next(x for x in p.stdout.splitlines() if x.startswith("CPU "))
+    assert cpu_description() in line and (("--fp32" in line) == ("no bf16 units" in line))
 
 
 @needs_render

@@ -8,6 +8,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 import cgm_lite
 from cgm_lite import glbackend
+from cgm_lite.utils import cpu_description
 
 def add_arguments(command: str, doc) -> None:
     doc.add_argument("--no-render", action="store_true", help="do not require off-screen rendering")
@@ -49,6 +50,10 @@ def run(check_render: bool = True, out=print) -> int:
         out(f"torch threads    {torch.get_num_threads()}  (CPU build: {not torch.cuda.is_available()})")
     except Exception:
         pass
+    cpu = cpu_description()
+    advice = ("" if "bf16 units:" in cpu else
+              "  -> the sequence models' bf16 default is slower here: `--fp32` trains ~1.7x faster")
+    out(f"CPU              {cpu}{advice}")
     try:
         import imageio_ffmpeg
         out(f"ffmpeg           {imageio_ffmpeg.get_ffmpeg_exe()}")
