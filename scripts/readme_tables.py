@@ -107,6 +107,16 @@ def experiment_tables() -> str:
     return "\n\n".join(out)
 
 
+def maze_tables() -> str:
+    """The maze grid's success rates and scores (notebook 09 shows the same table), and its compute."""
+    sys.path.insert(0, str(ROOT))
+    from cgm_lite.experiments import results as R
+    spec = R.load_spec(ROOT / "experiments" / "mazes.toml")
+    res = R.load_results(spec)
+    cpu = sum(r["times"]["train_cpu_seconds"] for r in res.values()) / 3600
+    return f"mazes: {len(res)} trials finished, {cpu:.1f} CPU-hours of training\n\n" + R.success_markdown(spec)
+
+
 if __name__ == "__main__":
-    print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), sep="\n\n")
+    print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), maze_tables(), sep="\n\n")
     sys.exit(0)

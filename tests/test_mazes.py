@@ -189,3 +189,49 @@ def test_draw_maze_draws_every_wall():
     sc = draw_labels(ax, np.zeros((5, 2)), np.arange(5.0), "labels")
     assert sc.get_array().tolist() == [0, 1, 2, 3, 4] and ax.get_title() == "labels"
     plt.close(fig)
+
+
+def test_a_finished_maze_trial_is_shipped_with_its_card(tmp_path):
+    """scripts/ship_checkpoint.py: a trial's final checkpoint and card into data/checkpoints/<ds>/<algo>/,
+    refused while the result is missing, for another step, or over an existing one."""
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    from cgm_lite.config import preset
+    from cgm_lite.experiments import grid as G
+    from cgm_lite.experiments.pipeline import load_agent, train_agent
+    spec_path = tmp_path / "m.toml"
+    spec_path.write_text('datasets = ["pointmaze-umaze"]\nalgos = ["bc"]\nseeds = [0]\nupdates = 5\n')
+    tid = "pointmaze-umaze__bc__seed0"
+    ds = load_dataset("pointmaze-umaze", size=1200, cache_dir=tmp_path / "data", progress=False)
+    train_agent(ds, "bc", preset("lesson", "bc").override({"train": {"steps": 5}}),
+                out_dir=tmp_path / "cache" / "m" / tid, progress=False)
+    script = Path(__file__).resolve().parents[1] / "scripts" / "ship_checkpoint.py"
+    mod = importlib.util.spec_from_file_location("ship_checkpoint", script)
+    ship = importlib.util.module_from_spec(mod)
+    mod.loader.exec_module(ship)
+    kw = dict(cache_root=tmp_path / "cache", results_root=tmp_path / "results", out_root=tmp_path / "ck")
+    with pytest.raises(SystemExit, match="has no finished result"):
+        ship.ship(spec_path, tid, **kw)
+    (tmp_path / "results" / "m").mkdir(parents=True)
+    curve = [{"step": 5, "normalized_mean": 1.5, "normalized_std": 0.5, "return_mean": 2.7, "length_mean": 300.0,
+              "success_rate": 0.5}]
+    result = {"format": G.RESULT_FORMAT, "trial": {"dataset": "pointmaze-umaze", "algo": "bc", "variant": "full",
+                                                   "seed": 0}, "id": tid, "spec": {"preset": "lesson", "eval_episodes": 2},
+              "dataset_fingerprint": "abc", "updates": 6, "curve": curve, "eval_seed": 100,
+              "score": {"normalized_mean": 1.5}, "times": {"train_cpu_seconds": 3.0}, "machine": "m", "versions": {}}
+    (tmp_path / "results" / "m" / f"{tid}.json").write_text(json.dumps(result))
+    with pytest.raises(SystemExit, match="at step 5, the result at 6: not the same run"):
+        ship.ship(spec_path, tid, **kw)
+    result["updates"] = 5
+    (tmp_path / "results" / "m" / f"{tid}.json").write_text(json.dumps(result))
+    dest = ship.ship(spec_path, tid, **kw)
+    card = json.loads((dest / "card.json").read_text())
+    assert card["evaluation"] == {"episodes": 2, "seed": 100, "normalized_mean": 1.5, "normalized_std": 0.5,
+                                  "return_mean": 2.7, "length_mean": 300.0, "success_rate": 0.5}
+    assert card["updates"] == 5 and card["learning_curve"] == curve and card["training_cpu_seconds"] == 3.0
+    assert load_agent(dest / "checkpoint.pt").algo == "bc"
+    with pytest.raises(SystemExit, match="exists; pass --force"):
+        ship.ship(spec_path, tid, **kw)
+    ship.ship(spec_path, tid, force=True, **kw)

@@ -134,3 +134,25 @@ def test_the_env_average_checker_passes_a_right_answer_and_names_mistakes(store,
         raise NotImplementedError()
     with pytest.raises(AssertionError, match="env_average is not written yet"):
         check_env_average(stub, spec, "dt", root)
+
+
+def test_success_markdown_by_hand(tmp_path):
+    spec = G.spec_from_dict({"datasets": ["pointmaze-umaze", "pointmaze-medium"], "algos": ["cgm", "dt"],
+                             "seeds": [0, 1], "updates": 20}, "m")
+    folder = tmp_path / "m"
+    folder.mkdir()
+    write(folder, "pointmaze-umaze", "cgm", 0, [10.0, 60.0])
+    write(folder, "pointmaze-umaze", "cgm", 1, [10.0, 20.0])
+    write(folder, "pointmaze-umaze", "dt", 0, [5.0, 6.0])
+    for seed, rate in ((0, 0.8), (1, 0.4)):  # the cgm trials recorded success; the dt one did not
+        p = folder / f"pointmaze-umaze__cgm__seed{seed}.json"
+        r = json.loads(p.read_text())
+        r["score"]["success_rate"] = rate
+        p.write_text(json.dumps(r))
+    rows = R.success_markdown(spec, tmp_path).strip().splitlines()
+    assert rows[2] == "| pointmaze-umaze | cgm | 2/2 | 60 ± 20 % | 40.0 ± 20.0 |"  # (80, 40) and (60, 20)
+    assert rows[3] == "| pointmaze-umaze | dt | 1/2 | not recorded | 6.0 ± 0.0 |"
+    assert len(rows) == 4  # pointmaze-medium has no finished trial: no row
+    empty = G.spec_from_dict({"datasets": ["pointmaze-large"], "algos": ["bc"], "seeds": [0], "updates": 5}, "e")
+    (tmp_path / "e").mkdir()
+    assert "(no trial finished yet)" in R.success_markdown(empty, tmp_path)

@@ -117,3 +117,23 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
             cell.append(f"**{text}**" if c in best_pub else text)
         lines.append(f"| {ds} | " + " | ".join(cell) + " |")
     return "\n".join(lines) + "\n"
+
+
+def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str:
+    """The maze grid's table: per dataset and algo, the success rate and the normalised score of the last
+    point of each curve, mean +- std over the finished seeds (done/planned); rows without a finished trial
+    are left out. A trial that recorded no success rate (none before the maze tests reported it) says so."""
+    res = load_results(spec, results_root)
+    lines = ["| dataset | algo | seeds | success rate | normalised score |", "|---|---|---|---|---|"]
+    for ds in spec.datasets:
+        for algo in spec.algos:
+            rs = [r for r in res.values() if r["trial"]["dataset"] == ds and r["trial"]["algo"] == algo]
+            if not rs:
+                continue
+            succ = [100 * r["score"]["success_rate"] for r in rs if "success_rate" in r["score"]]
+            s_txt = "not recorded" if not succ else "{:.0f} ± {:.0f} %".format(*mean_std(succ))
+            m, sd = mean_std([r["score"]["normalized_mean"] for r in rs])
+            lines.append(f"| {ds} | {algo} | {len(rs)}/{len(spec.seeds)} | {s_txt} | {m:.1f} ± {sd:.1f} |")
+    if len(lines) == 2:
+        lines.append("| (no trial finished yet) | | | | |")
+    return "\n".join(lines) + "\n"
