@@ -235,3 +235,14 @@ def test_a_finished_maze_trial_is_shipped_with_its_card(tmp_path):
     with pytest.raises(SystemExit, match="exists; pass --force"):
         ship.ship(spec_path, tid, **kw)
     ship.ship(spec_path, tid, force=True, **kw)
+
+
+def test_waypoint_cosine_by_hand():
+    goal = UMazeGeometry.cell_rowcol_to_xy((3, 1))  # (-1, -1)
+    xy = np.array([[-1.0, 1.0], [-1.0, 1.0], [1.0, -1.0], [-0.8, -1.0]])  # start cell twice, (3, 3), goal cell
+    # from (1, 1) the next cell is (1, 2) at (0, 1): +x is towards, -x away, +y at right angles;
+    # from (3, 3) the next is (3, 2) at (0, -1): -x towards; in the goal cell the goal itself: -x towards
+    actions = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [-0.5, 0.0]])
+    cos = mazes.waypoint_cosine(UMazeGeometry, xy, actions, (3, 1), goal)
+    np.testing.assert_allclose(cos, [1.0, 0.0, 1.0, 1.0], atol=1e-6)
+    assert mazes.waypoint_cosine(UMazeGeometry, xy[:1], -actions[:1], (3, 1), goal)[0] == pytest.approx(-1.0)

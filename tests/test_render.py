@@ -108,3 +108,16 @@ def test_save_video_rejects_bad_input(tmp_path):
     with pytest.raises(ValueError, match="use .mp4 or .gif"):
         render.save_video(np.zeros((2, 8, 8, 3), np.uint8), tmp_path / "a.avi")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_mujoco_env_finds_the_simulation_inside_the_maze_envs():
+    import gymnasium as gym
+    from cgm_lite.experiments.rollout import make_env
+    hopper = gym.make("Hopper-v5")
+    assert render.mujoco_env(hopper) == (hopper.unwrapped, {})
+    point = make_env("PointMaze_UMaze-v3")
+    sim, camera = render.mujoco_env(point)
+    assert sim is point.unwrapped.point_env and sim.dt == pytest.approx(0.01) and camera == {"track_body": None}
+    ant = make_env("AntMaze_UMaze-v5")
+    sim, camera = render.mujoco_env(ant)
+    assert sim is ant.unwrapped.ant_env and sim.dt == pytest.approx(0.05) and camera["track_body"] == 1

@@ -230,3 +230,17 @@ def start_to_goal_episodes(dataset, maze, start_cell, goal_xy, radius: float = G
         if len(at_goal) and at_goal.max() >= in_start.min():
             found.append(k)
     return found
+
+
+def waypoint_cosine(maze, xy, actions, goal_cell, goal_xy) -> np.ndarray:
+    """For each position ``xy`` (N, 2) and action (N, 2): the cosine between the action and the direction
+    to the planner's next waypoint towards ``goal_cell`` (the centre of the next cell on a shortest path, or
+    ``goal_xy`` in the goal's own cell). Near 1: a move towards the goal; near -1: away from it."""
+    xy, actions = np.asarray(xy, dtype=np.float64), np.asarray(actions, dtype=np.float64)
+    cells = cells_of(maze, xy)
+    dist = bfs_distances(maze.maze_map, tuple(goal_cell))
+    nxt = np.array([next_cell(dist, tuple(c)) for c in cells])
+    way = np.where((nxt == cells).all(axis=1)[:, None], np.asarray(goal_xy, dtype=np.float64),
+                   np.stack([maze.cell_rowcol_to_xy(c) for c in nxt]))
+    w = way - xy
+    return (actions * w).sum(1) / (np.linalg.norm(actions, axis=1) * np.linalg.norm(w, axis=1) + 1e-9)

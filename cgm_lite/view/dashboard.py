@@ -163,12 +163,13 @@ class Dashboard:
         qpos = res.qpos[0]
         env = make_env(agent.env_id)
         try:
-            model, fps = env.unwrapped.model, 0.5 / env.unwrapped.dt  # every 2nd state, in real time
+            sim, camera = render.mujoco_env(env)
+            model, fps = sim.model, 0.5 / sim.dt  # every 2nd state, in real time
             with tempfile.TemporaryDirectory(prefix="cgm-dashboard-") as tmp:  # the page embeds both files
                 out = Path(tmp)
                 self.step(1, 3, f"{choice}: rendering the video")
                 if render.available():
-                    frames = render.render_states(model, qpos[::2], width=400, height=300)
+                    frames = render.render_states(model, qpos[::2], width=400, height=300, **camera)
                     video = render.save_video(frames, out / "rollout.mp4", fps=max(1, round(fps)))
                     self.video.value = render.show_video(video, width=400)._repr_html_()
                 else:

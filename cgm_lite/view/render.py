@@ -106,6 +106,18 @@ def render_env(env, **kw) -> np.ndarray:
         return r.frame(u.data)
 
 
+def mujoco_env(env) -> tuple[object, dict]:
+    """The MuJoCo env inside ``env`` (the maze envs keep theirs as ``point_env`` / ``ant_env``) and the
+    camera its video wants: the torso followed for a locomotion env, from higher up for the ant in its maze,
+    the whole maze from MuJoCo's free camera for the point."""
+    u = env.unwrapped
+    if hasattr(u, "ant_env"):
+        return u.ant_env, {"track_body": 1, "distance": 9.0, "elevation": -55.0}
+    if hasattr(u, "point_env"):
+        return u.point_env, {"track_body": None}
+    return u, {}
+
+
 def render_states(model, qpos: np.ndarray, qvel: np.ndarray | None = None, **kw) -> np.ndarray:
     """Frames (T, H, W, 3) of a stored trajectory: each row of ``qpos`` is set and forwarded."""
     import mujoco

@@ -1,0 +1,73 @@
+"""How far from the goal does V(s) learn with a sparse reward, and how many updates does it take?
+
+    python scripts/value_reach.py [--dataset pointmaze-medium] [--steps 3000 10000 30000]
+
+For each length of the value stage (the lesson preset's V, Eq. 4-5, only ``steps`` changed) on a maze
+dataset: V(s) averaged over the transitions in each cell by its BFS distance to the test goal, and the
+mean advantage label (Eq. 6, ACT's normalisation) of moves towards the goal and away from it, over the
+maze and in the test's start cell (a move is "towards" when the action points within ~45 degrees of the
+planner's next waypoint). Writes data/results/value_reach.json.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+from cgm_lite.advantage.gae import relabel  # noqa: E402
+from cgm_lite.advantage.value import fit_value  # noqa: E402
+from cgm_lite.config import preset  # noqa: E402
+from cgm_lite.data import load_dataset, mazes  # noqa: E402
+from cgm_lite.experiments.rollout import make_env  # noqa: E402
+from cgm_lite.utils import write_result  # noqa: E402
+
+
+def move_kinds(ds, env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(cos of each action with the direction to the planner's next waypoint, BFS distance of each
+    position's cell to the goal, whether the position is in the start cell)."""
+    maze = env.unwrapped.maze
+    cells = mazes.cells_of(maze, ds.observations[:, :2])
+    dist = mazes.bfs_distances(maze.maze_map, env.goal_cell)
+    cos = mazes.waypoint_cosine(maze, ds.observations[:, :2], ds.actions, env.goal_cell, env.goal_xy)
+    return cos, dist[cells[:, 0], cells[:, 1]], (cells == env.start_cell).all(axis=1)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--dataset", default="pointmaze-medium")
+    ap.add_argument("--steps", type=int, nargs="+", default=[3000, 10000, 30000])
+    ap.add_argument("--out", type=Path, default=ROOT / "data" / "results" / "value_reach.json")
+    args = ap.parse_args(argv)
+    ds = load_dataset(args.dataset, progress=False)
+    env = make_env(ds.env_id)
+    cos, dist, in_start = move_kinds(ds, env)
+    runs = []
+    for steps in args.steps:
+        cfg = preset("lesson", "cgm").override({"value": {"steps": steps}})
+        t = time.process_time()
+        v = fit_value(ds, cfg.value, seed=0, progress=False)
+        cpu = time.process_time() - t
+        ae = relabel(ds, v.model, cfg.gae)
+        by_dist = {int(d): float(ae.values[dist == d].mean()) for d in np.unique(dist)}
+        moves = {}
+        for where, mask in (("maze", np.ones(len(ds), bool)), ("start_cell", in_start)):
+            for kind, m in (("towards", cos > 0.7), ("away", cos < -0.7)):
+                sel = mask & m
+                moves[f"{where}_{kind}"] = {"mean_ae": float(ae.advantages[sel].mean()), "n": int(sel.sum())}
+        runs.append({"value_steps": steps, "fit_cpu_seconds": round(cpu, 1), "mean_v_by_bfs_distance": by_dist,
+                     "moves": moves})
+        print(steps, moves, flush=True)
+    write_result(args.out, {"what": "V(s) and advantage labels against the length of the value stage on a "
+                                    "sparse-reward maze (scripts/value_reach.py)", "dataset": args.dataset,
+                            "dataset_fingerprint": ds.meta["fingerprint"], "preset": "lesson", "seed": 0,
+                            "start_cell_bfs_distance": int(dist[in_start][0]), "runs": runs})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
