@@ -240,25 +240,27 @@ class AntMazeTestEnv(gym.Wrapper):
         return self._obs(), float(success), success, truncated and not success, info
 
 
+def planner_episode(env: AntMazeTestEnv, policy, rng, seed: int) -> tuple[bool, list[np.ndarray]]:
+    """One test episode (reset seed ``seed``) done by the data's planner + ant: (success, qpos per step)."""
+    env.reset(seed=seed)
+    waypoints = plan(env.unwrapped.maze, env.data.qpos[:2], env.goal_cell, env.goal_xy)
+    qpos, done, r = [env.data.qpos.copy()], False, 0.0
+    while not done:
+        wp = next_waypoint(waypoints, env.data.qpos[:2])
+        a = policy.act(ant_goal_obs(env.data.qpos, env.data.qvel, wp)[None], rng)[0]
+        _, r, term, trunc, _ = env.step(a)
+        qpos.append(env.data.qpos.copy())
+        done = term or trunc
+    return r > 0, qpos
+
+
 def planner_success(env_id: str, episodes: int = 10, seed: int = 0, policy_path=POLICY) -> dict:
     """How well the data's own planner + ant does the test (the 'expert' of the card): success rate and
     mean steps to the goal over ``episodes`` test episodes (reset seeds ``seed``, ``seed + 1``, ...)."""
     policy = load_policy(policy_path)
     rng = np.random.default_rng(seed)
     env = AntMazeTestEnv(env_id)
-    maze = env.unwrapped.maze
-    wins, steps = [], []
-    for k in range(episodes):
-        env.reset(seed=seed + k)
-        waypoints = plan(maze, env.data.qpos[:2], env.goal_cell, env.goal_xy)
-        done, t, r = False, 0, 0.0
-        while not done:
-            wp = next_waypoint(waypoints, env.data.qpos[:2])
-            a = policy.act(ant_goal_obs(env.data.qpos, env.data.qvel, wp)[None], rng)[0]
-            _, r, term, trunc, _ = env.step(a)
-            t, done = t + 1, term or trunc
-        wins.append(r > 0)
-        steps.append(t)
+    runs = [planner_episode(env, policy, rng, seed + k) for k in range(episodes)]
     env.close()
-    return {"episodes": episodes, "seed": seed, "success_rate": float(np.mean(wins)),
-            "mean_steps": float(np.mean(steps))}
+    return {"episodes": episodes, "seed": seed, "success_rate": float(np.mean([w for w, _ in runs])),
+            "mean_steps": float(np.mean([len(q) - 1 for _, q in runs]))}
