@@ -108,6 +108,21 @@ def test_trial_config_is_the_recipe_with_the_spec_on_top():
     assert (b.model.ablation, b.train.steps, b.train.batch_size, b.train.bf16) == (None, 1234, 256, False)
 
 
+AMX = "Intel(R) Xeon(R) Platinum 8480+, bf16 units: amx_bf16 avx512_bf16"
+NO_UNITS = "Intel(R) Xeon(R) Processor @ 2.00GHz, no bf16 units"
+
+
+def test_bf16_trials_on_a_cpu_without_bf16_units_are_warned_about():
+    s = spec(algos=["cgm", "bc"])                       # cgm trains in bf16 by its recipe, bc in fp32
+    todo = G.trials(s)
+    msg = G.bf16_warning(s, todo, NO_UNITS)
+    assert "1 of the 2 trials to run train with bf16" in msg and "bf16 = false" in msg and NO_UNITS in msg
+    assert G.bf16_warning(s, todo, AMX) is None
+    assert G.bf16_warning(s, [t for t in todo if t.algo == "bc"], NO_UNITS) is None
+    fp32 = spec(algos=["cgm"], overrides={"train": {"bf16": False}})
+    assert G.bf16_warning(fp32, G.trials(fp32), NO_UNITS) is None
+
+
 # ---- the results store ----
 
 def test_a_changed_spec_is_refused_naming_the_difference(tmp_path):

@@ -314,6 +314,22 @@ def _status(done: int, running: list[str], left: int, durations: list[float], sl
     return f"[grid] {done} done, {len(running)} running, {left} waiting{eta}"
 
 
+def bf16_warning(spec: GridSpec, trials: list[Trial], cpu: str) -> str | None:
+    """A warning when some of ``trials`` train with bf16 autocast on a CPU (``cpu``, as
+    :func:`cgm_lite.utils.cpu_description` words it) that has no bf16 units, where bf16 is emulated and
+    several times slower (README, "bf16 needs bf16 units"); None otherwise. The spec's recipe is kept:
+    its finished trials used it, and one table should not mix precisions."""
+    if "no bf16 units" not in cpu:
+        return None
+    slow = [t for t in trials if trial_config(spec, t).train.bf16]
+    if not slow:
+        return None
+    return (f"[grid] warning: {len(slow)} of the {len(trials)} trials to run train with bf16 autocast, and this "
+            f"CPU ({cpu}) has none: here bf16 is ~1.7x slower per update than fp32. The spec's recipe is "
+            f"kept; run this spec on a CPU with amx_bf16 or avx512_bf16 (`python -m cgm_lite doctor` says), "
+            f"or start a new spec with [overrides.train] bf16 = false.")
+
+
 def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: str | Path = CACHE_ROOT,
              address: str | None = None, max_concurrent: int | None = None, ray_temp: str | Path | None = None,
              heartbeat: float = 60.0, only: dict | None = None) -> dict:
@@ -335,6 +351,9 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
     atomic_write_json(results_dir / "spec.json", spec.to_dict())
     if not todo:
         return {"done": len(all_trials), "ran": 0, "failed": []}
+    warning = bf16_warning(spec, todo, cpu_description())
+    if warning:
+        print(warning, flush=True)
     from cgm_lite.data.regenerated import load_dataset
     for name in sorted({t.dataset for t in todo}):  # generated once, here, not by two workers at once
         load_dataset(name, size=spec.dataset_size, seed=0)
