@@ -296,8 +296,8 @@ PRESETS: dict[str, RunConfig] = {
     # thousand updates leave V far from converged, so the lesson uses a faster target (tau 0.05), lr 1e-3,
     # 128 units and no weight decay (on hopper-medium-replay: corr ~0.9 with the Monte-Carlo returns).
     # 20k updates: the shipped hopper-medium-replay curves (README, "What the curves say") stop rising after
-    # ~10-20k updates at this size, and walker2d-medium-replay went from 3.0 at 3k to 48.7 at 20k (issue
-    # #18); `train --quick` keeps a few-minute demo (QUICK_STEPS).
+    # ~10-20k updates at this size, and walker2d-medium-replay went from 3.0 at 3k to 67.3 at 20k (issue
+    # #18; README, the default run); `train --quick` keeps a few-minute demo (QUICK_STEPS).
     "lesson": RunConfig(
         preset="lesson",
         value=ValueConfig(steps=3000, lr=1e-3, tau=0.05, hidden=128, weight_decay=0.0),
