@@ -1,17 +1,21 @@
 """How far from the goal does V(s) learn with a sparse reward, and how many updates does it take?
 
-    python scripts/value_reach.py [--dataset pointmaze-medium] [--steps 3000 10000 30000] [--gammas 0.99] [--sigmas 0.5]
+    python scripts/value_reach.py [--dataset pointmaze-medium] [--steps 3000 10000 30000]
+                                  [--gammas 0.99] [--sigmas 0.5] [--lams 0]
     python scripts/value_reach.py --gammas 0.99 0.995 0.999 --steps 10000 30000 \
         --out data/results/value_reach_gamma.json           # the discount's part
     python scripts/value_reach.py --gammas 0.99 0.999 --sigmas 0.7 0.9 --steps 30000 \
         --out data/results/value_reach_sigma.json           # the expectile's part
+    python scripts/value_reach.py --sigmas 0.5 0.7 --lams 0 0.7 0.95 --steps 30000 \
+        --out data/results/value_reach_lambda.json          # GAE's lambda
 
 For each expectile, discount and length of the value stage (the lesson preset's V, Eq. 4-5, only
-``sigma``, ``gamma`` and ``steps`` changed; the relabelling uses the value's gamma) on a maze
-dataset: V(s) averaged over the transitions in each cell by its BFS distance to the test goal, and the
-mean advantage label (Eq. 6, ACT's normalisation) of moves towards the goal and away from it, over the
-maze and in the test's start cell (a move is "towards" when the action points within ~45 degrees of the
-planner's next waypoint). Writes data/results/value_reach.json.
+``sigma``, ``gamma`` and ``steps`` changed; the relabelling uses the value's gamma) and each GAE lambda of
+the relabelling, on a maze dataset: V(s) averaged over the transitions in each cell by its BFS distance to
+the test goal, and the mean advantage label (Eq. 6, ACT's normalisation) of moves towards the goal and away
+from it, over the maze, in the test's start cell and in the far cells (the start's BFS distance and the 5
+before it); a move is "towards" when the action points within ~45 degrees of the planner's next waypoint.
+Writes ``--out`` (default data/results/value_reach.json).
 """
 from __future__ import annotations
 
@@ -50,32 +54,38 @@ def main(argv=None) -> int:
                     help="discounts of the value stage (and the relabelling), each in (0, 1]")
     ap.add_argument("--sigmas", type=float, nargs="+", default=[0.5],
                     help="expectiles sigma1 of the value loss (Eq. 4), each in (0, 1): 0.5 the mean, -> 1 the max")
+    ap.add_argument("--lams", type=float, nargs="+", default=[0.0],
+                    help="GAE lambdas of the relabelling (Eq. 6), each in [0, 1]; one value fit serves them all")
     ap.add_argument("--out", type=Path, default=ROOT / "data" / "results" / "value_reach.json")
     args = ap.parse_args(argv)
     ds = load_dataset(args.dataset, progress=False)
     env = make_env(ds.env_id)
     cos, dist, in_start = move_kinds(ds, env)
     runs = []
+    d_start = int(dist[in_start][0])
+    regions = (("maze", np.ones(len(ds), bool)), ("start_cell", in_start),
+               ("far", dist >= d_start - 5))  # far: the start's distance and the 5 cells before it
     for sigma, gamma, steps in [(e, g, s) for e in args.sigmas for g in args.gammas for s in args.steps]:
         cfg = preset("lesson", "cgm").override({"value": {"steps": steps, "gamma": gamma, "sigma": sigma}})
         t = time.process_time()
         v = fit_value(ds, cfg.value, seed=0, progress=False)
         cpu = time.process_time() - t
-        ae = relabel(ds, v.model, cfg.gae)
-        by_dist = {int(d): float(ae.values[dist == d].mean()) for d in np.unique(dist)}
-        moves = {}
-        for where, mask in (("maze", np.ones(len(ds), bool)), ("start_cell", in_start)):
-            for kind, m in (("towards", cos > 0.7), ("away", cos < -0.7)):
-                sel = mask & m
-                moves[f"{where}_{kind}"] = {"mean_ae": float(ae.advantages[sel].mean()), "n": int(sel.sum())}
-        runs.append({"sigma": sigma, "gamma": gamma, "value_steps": steps, "fit_cpu_seconds": round(cpu, 1), "mean_v_by_bfs_distance": by_dist,
-                     "moves": moves})
-        print(sigma, gamma, steps, moves, flush=True)
+        for lam in args.lams:  # one fit, relabelled with each lambda (Eq. 6)
+            ae = relabel(ds, v.model, cfg.override({"gae": {"lam": lam}}).gae)
+            by_dist = {int(d): float(ae.values[dist == d].mean()) for d in np.unique(dist)}
+            moves = {}
+            for where, mask in regions:
+                for kind, m in (("towards", cos > 0.7), ("away", cos < -0.7)):
+                    sel = mask & m
+                    moves[f"{where}_{kind}"] = {"mean_ae": float(ae.advantages[sel].mean()), "n": int(sel.sum())}
+            runs.append({"sigma": sigma, "gamma": gamma, "lam": lam, "value_steps": steps,
+                         "fit_cpu_seconds": round(cpu, 1), "mean_v_by_bfs_distance": by_dist, "moves": moves})
+            print(sigma, gamma, lam, steps, moves, flush=True)
     write_result(args.out, {"what": "V(s) and advantage labels against the expectile, the discount and the "
                                     "length of the value stage on a sparse-reward maze (scripts/value_reach.py)",
                             "dataset": args.dataset,
                             "dataset_fingerprint": ds.meta["fingerprint"], "preset": "lesson", "seed": 0,
-                            "start_cell_bfs_distance": int(dist[in_start][0]), "runs": runs})
+                            "start_cell_bfs_distance": d_start, "runs": runs})
     return 0
 
 
