@@ -6,8 +6,10 @@
         --out data/results/value_reach_gamma.json           # the discount's part
     python scripts/value_reach.py --gammas 0.99 0.999 --sigmas 0.7 0.9 --steps 30000 \
         --out data/results/value_reach_sigma.json           # the expectile's part
-    python scripts/value_reach.py --sigmas 0.5 0.7 --lams 0 0.7 0.95 --steps 30000 \
-        --out data/results/value_reach_lambda.json          # GAE's lambda
+    python scripts/value_reach.py --sigmas 0.5 0.7 0.9 --lams 0 0.7 0.95 --steps 30000 \
+        --out data/results/value_reach_lambda.json          # GAE's lambda (and the far cells' labels)
+    python scripts/value_reach.py --sigmas 0.5 0.7 0.9 --gammas 0.999 --steps 30000 \
+        --out data/results/value_reach_lambda.json          # added to it: the far cells at gamma 0.999
 
 For each expectile, discount and length of the value stage (the lesson preset's V, Eq. 4-5, only
 ``sigma``, ``gamma`` and ``steps`` changed; the relabelling uses the value's gamma) and each GAE lambda of
@@ -15,11 +17,13 @@ the relabelling, on a maze dataset: V(s) averaged over the transitions in each c
 the test goal, and the mean advantage label (Eq. 6, ACT's normalisation) of moves towards the goal and away
 from it, over the maze, in the test's start cell and in the far cells (the start's BFS distance and the 5
 before it); a move is "towards" when the action points within ~45 degrees of the planner's next waypoint.
-Writes ``--out`` (default data/results/value_reach.json).
+Writes ``--out`` (default data/results/value_reach.json) after every fit; rerunning a command resumes it
+(settings already in ``--out`` are skipped), and more settings add to the file.
 """
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -46,6 +50,18 @@ def move_kinds(ds, env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return cos, dist[cells[:, 0], cells[:, 1]], (cells == env.start_cell).all(axis=1)
 
 
+def previous_runs(out: Path, dataset: str, fingerprint: str) -> list[dict]:
+    """The runs an earlier call wrote to ``out`` for the same dataset (kept and skipped: the fits are
+    deterministic for their settings and seed 0); refuses a file made from other data rather than mix."""
+    if not out.exists():
+        return []
+    old = json.loads(out.read_text())
+    if (old.get("dataset"), old.get("dataset_fingerprint")) != (dataset, fingerprint):
+        raise SystemExit(f"{out} holds runs on {old.get('dataset')} ({old.get('dataset_fingerprint')}), not on "
+                         f"{dataset} ({fingerprint}): pass another --out, or move that file away")
+    return list(old["runs"])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--dataset", default="pointmaze-medium")
@@ -61,16 +77,22 @@ def main(argv=None) -> int:
     ds = load_dataset(args.dataset, progress=False)
     env = make_env(ds.env_id)
     cos, dist, in_start = move_kinds(ds, env)
-    runs = []
     d_start = int(dist[in_start][0])
     regions = (("maze", np.ones(len(ds), bool)), ("start_cell", in_start),
                ("far", dist >= d_start - 5))  # far: the start's distance and the 5 cells before it
+    runs = previous_runs(args.out, args.dataset, ds.meta["fingerprint"])
+    done = {(r.get("sigma", 0.5), r.get("gamma", 0.99), r["value_steps"], r.get("lam", 0.0)) for r in runs}
     for sigma, gamma, steps in [(e, g, s) for e in args.sigmas for g in args.gammas for s in args.steps]:
+        if all((sigma, gamma, steps, lam) in done for lam in args.lams):
+            print(f"sigma {sigma}, gamma {gamma}, {steps} updates: already in {args.out}", flush=True)
+            continue
         cfg = preset("lesson", "cgm").override({"value": {"steps": steps, "gamma": gamma, "sigma": sigma}})
         t = time.process_time()
         v = fit_value(ds, cfg.value, seed=0, progress=False)
         cpu = time.process_time() - t
         for lam in args.lams:  # one fit, relabelled with each lambda (Eq. 6)
+            if (sigma, gamma, steps, lam) in done:
+                continue
             ae = relabel(ds, v.model, cfg.override({"gae": {"lam": lam}}).gae)
             by_dist = {int(d): float(ae.values[dist == d].mean()) for d in np.unique(dist)}
             moves = {}
@@ -81,11 +103,12 @@ def main(argv=None) -> int:
             runs.append({"sigma": sigma, "gamma": gamma, "lam": lam, "value_steps": steps,
                          "fit_cpu_seconds": round(cpu, 1), "mean_v_by_bfs_distance": by_dist, "moves": moves})
             print(sigma, gamma, lam, steps, moves, flush=True)
-    write_result(args.out, {"what": "V(s) and advantage labels against the expectile, the discount and the "
-                                    "length of the value stage on a sparse-reward maze (scripts/value_reach.py)",
-                            "dataset": args.dataset,
-                            "dataset_fingerprint": ds.meta["fingerprint"], "preset": "lesson", "seed": 0,
-                            "start_cell_bfs_distance": d_start, "runs": runs})
+        # written after every fit: an interrupted run keeps what it finished, and the same command resumes
+        write_result(args.out, {"what": "V(s) and advantage labels against the expectile, the discount, the "
+                                        "length of the value stage and GAE's lambda on a sparse-reward maze "
+                                        "(scripts/value_reach.py)",
+                                "dataset": args.dataset, "dataset_fingerprint": ds.meta["fingerprint"],
+                                "preset": "lesson", "seed": 0, "start_cell_bfs_distance": d_start, "runs": runs})
     return 0
 
 

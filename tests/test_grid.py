@@ -108,6 +108,16 @@ def test_trial_config_is_the_recipe_with_the_spec_on_top():
     assert (b.model.ablation, b.train.steps, b.train.batch_size, b.train.bf16) == (None, 1234, 256, False)
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "experiments").glob("*.toml")), ids=lambda p: p.name)
+def test_every_committed_spec_loads_and_builds_its_trials(path):
+    spec = G.load_spec(path)
+    todo = G.trials(spec)
+    assert spec.name == path.stem and todo
+    for t in todo:  # every trial's config passes the dataclasses' checks
+        cfg = G.trial_config(spec, t)
+        assert cfg.train.steps == spec.updates
+
+
 AMX = "Intel(R) Xeon(R) Platinum 8480+, bf16 units: amx_bf16 avx512_bf16"
 NO_UNITS = "Intel(R) Xeon(R) Processor @ 2.00GHz, no bf16 units"
 
