@@ -101,6 +101,11 @@ def cpu_description(cpuinfo: str | None = None) -> str:
     return f"{model}, {'bf16 units: ' + ' '.join(fast) if fast else 'no bf16 units'}"
 
 
+def has_bf16_units(cpu: str) -> bool:
+    """Whether a CPU, as :func:`cpu_description` words it, has bf16 matrix units."""
+    return "bf16 units:" in cpu
+
+
 def write_result(path: str | Path, result: dict) -> dict:
     """Add where and how a benchmark ran (machine, load, torch threads, command) and write it atomically."""
     import torch  # see set_seed

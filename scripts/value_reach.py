@@ -81,12 +81,14 @@ def main(argv=None) -> int:
     regions = (("maze", np.ones(len(ds), bool)), ("start_cell", in_start),
                ("far", dist >= d_start - 5))  # far: the start's distance and the 5 cells before it
     runs = previous_runs(args.out, args.dataset, ds.meta["fingerprint"])
-    done = {(r.get("sigma", 0.5), r.get("gamma", 0.99), r["value_steps"], r.get("lam", 0.0)) for r in runs}
+    base = preset("lesson", "cgm")  # what a run written before the sigma / gamma / lam keys used
+    done = {(r.get("sigma", base.value.sigma), r.get("gamma", base.value.gamma), r["value_steps"],
+             r.get("lam", base.gae.lam)) for r in runs}
     for sigma, gamma, steps in [(e, g, s) for e in args.sigmas for g in args.gammas for s in args.steps]:
         if all((sigma, gamma, steps, lam) in done for lam in args.lams):
             print(f"sigma {sigma}, gamma {gamma}, {steps} updates: already in {args.out}", flush=True)
             continue
-        cfg = preset("lesson", "cgm").override({"value": {"steps": steps, "gamma": gamma, "sigma": sigma}})
+        cfg = base.override({"value": {"steps": steps, "gamma": gamma, "sigma": sigma}})
         t = time.process_time()
         v = fit_value(ds, cfg.value, seed=0, progress=False)
         cpu = time.process_time() - t

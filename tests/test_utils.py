@@ -222,3 +222,4 @@ def test_cpu_description_names_the_model_and_the_bf16_units():
     assert utils.cpu_description(amx) == "Intel Xeon Platinum 8488C, bf16 units: amx_bf16"
     assert utils.cpu_description(old) == "Intel(R) Xeon(R) Processor @ 2.00GHz, no bf16 units"
     assert "bf16" in utils.cpu_description()  # this machine's, from /proc/cpuinfo
+    assert utils.has_bf16_units(utils.cpu_description(amx)) and not utils.has_bf16_units(utils.cpu_description(old))

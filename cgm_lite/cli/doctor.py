@@ -8,7 +8,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 import cgm_lite
 from cgm_lite import glbackend
-from cgm_lite.utils import cpu_description
+from cgm_lite.utils import cpu_description, has_bf16_units
 
 def add_arguments(command: str, doc) -> None:
     doc.add_argument("--no-render", action="store_true", help="do not require off-screen rendering")
@@ -51,7 +51,7 @@ def run(check_render: bool = True, out=print) -> int:
     except Exception:
         pass
     cpu = cpu_description()
-    advice = ("" if "bf16 units:" in cpu else
+    advice = ("" if has_bf16_units(cpu) else
               "  -> the sequence models' bf16 default is slower here: `--fp32` trains ~1.7x faster")
     out(f"CPU              {cpu}{advice}")
     try:

@@ -43,7 +43,7 @@ from pathlib import Path
 from cgm_lite.agents.registry import ALGOS
 from cgm_lite.config import ABLATIONS, PRESETS, RunConfig, preset
 from cgm_lite.data.regenerated import NAMES, ROOT, parse_name
-from cgm_lite.utils import atomic_write_bytes, atomic_write_json, check_arg, cpu_description
+from cgm_lite.utils import atomic_write_bytes, atomic_write_json, check_arg, cpu_description, has_bf16_units
 
 RESULTS_ROOT = ROOT / "data" / "results"
 CACHE_ROOT = ROOT / "cache" / "grid"
@@ -319,7 +319,7 @@ def bf16_warning(spec: GridSpec, trials: list[Trial], cpu: str) -> str | None:
     :func:`cgm_lite.utils.cpu_description` words it) that has no bf16 units, where bf16 is emulated and
     several times slower (README, "bf16 needs bf16 units"); None otherwise. The spec's recipe is kept:
     its finished trials used it, and one table should not mix precisions."""
-    if "no bf16 units" not in cpu:
+    if has_bf16_units(cpu):
         return None
     slow = [t for t in trials if trial_config(spec, t).train.bf16]
     if not slow:
