@@ -15,4 +15,10 @@ def test_plot_curves_draws_mean_and_band_and_skips_missing():
     band = ax.collections[0].get_paths()[0].vertices  # the polygon of mean -+ std
     assert band[:, 1].min() == 0.5 and band[:, 1].max() == 4.0
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["cgm (2 seeds)"]
+    assert ax.get_ylabel() == "normalised score"
+    plt.close(fig)
+    fig, ax = plt.subplots()
+    plot_curves(ax, {"cgm": dict(c, n=1)}, ylabel="success rate (%)")
+    assert ax.get_ylabel() == "success rate (%)"
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["cgm (1 seed)"]
     plt.close(fig)

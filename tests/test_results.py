@@ -40,6 +40,27 @@ def test_curve_stats_mean_and_std_over_seeds_by_hand(store):
     assert R.curve_stats(res, "hopper-medium", "act") is None
 
 
+def test_curve_stats_of_the_success_rate_in_percent(tmp_path):
+    spec = G.spec_from_dict({"datasets": ["pointmaze-medium"], "algos": ["cgm", "dt"], "seeds": [0, 1],
+                             "updates": 20}, "m")
+    (tmp_path / "m").mkdir()
+    for seed, rates in ((0, (0.2, 1.0)), (1, (0.6, 0.5))):
+        write(tmp_path / "m", "pointmaze-medium", "cgm", seed, [1.0, 2.0])
+        r = json.loads((tmp_path / "m" / f"pointmaze-medium__cgm__seed{seed}.json").read_text())
+        for p, rate in zip(r["curve"], rates):
+            p["success_rate"] = rate
+        (tmp_path / "m" / f"pointmaze-medium__cgm__seed{seed}.json").write_text(json.dumps(r))
+    write(tmp_path / "m", "pointmaze-medium", "dt", 0, [3.0, 4.0])   # no success rate recorded
+    res = R.load_results(spec, tmp_path)
+    c = R.curve_stats(res, "pointmaze-medium", "cgm", metric="success_rate")
+    assert c["n"] == 2 and c["mean"] == pytest.approx([40.0, 75.0]) and c["std"] == pytest.approx([20.0, 25.0])
+    assert R.curve_stats(res, "pointmaze-medium", "cgm")["mean"] == pytest.approx([1.0, 2.0])
+    with pytest.raises(ValueError, match="without 'success_rate'"):
+        R.curve_stats(res, "pointmaze-medium", "dt", metric="success_rate")
+    with pytest.raises(ValueError, match="metric must be one of"):
+        R.curve_stats(res, "pointmaze-medium", "cgm", metric="return")
+
+
 def test_curve_score_is_the_mean_of_the_last_points():
     curve = [{"normalized_mean": v} for v in (1.0, 50.0, 2.0, 4.0, 6.0)]
     assert R.curve_score(curve, last=3) == pytest.approx(4.0)

@@ -26,6 +26,8 @@ __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score
 
 PUBLISHED_FILE = ROOT / "data" / "published.json"
 
+CURVE_METRICS = {"normalized_mean": 1.0, "success_rate": 100.0}  # curve_stats' metrics and their scale
+
 
 def published(path: str | Path = PUBLISHED_FILE) -> dict:
     """The published scores: {"scores": {dataset: {algo: score}}, "sources": {algo: text}, ...}."""
@@ -39,17 +41,26 @@ def load_results(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> dic
     return {k: v for k, v in found.items() if v is not None}
 
 
-def curve_stats(results: dict[str, dict], dataset: str, column: str) -> dict | None:
+def curve_stats(results: dict[str, dict], dataset: str, column: str, metric: str = "normalized_mean") -> dict | None:
     """The learning curve of one (dataset, column) over its seeds: {"steps", "mean", "std", "n"} with mean
-    and population std over seeds of the normalised score at each evaluation step (the paper's Fig. 6 / 7
-    draw mean and a band). Only steps every seed reached are kept. ``None`` if no seed finished."""
+    and population std over seeds of ``metric`` at each evaluation step (the paper's Fig. 6 / 7 draw mean
+    and a band). ``metric``: "normalized_mean" (the normalised score) or "success_rate" (the maze tests'
+    share of episodes that reach the goal, in %). Only steps every seed reached are kept. ``None`` if no
+    seed finished."""
+    if metric not in CURVE_METRICS:
+        raise ValueError(f"curve_stats: metric must be one of {sorted(CURVE_METRICS)}, got {metric!r}")
     wanted = {Trial(**r["trial"]) for r in results.values()}
     wanted = {t for t in wanted if t.dataset == dataset and t.column == column}
     curves = [r["curve"] for r in results.values() if Trial(**r["trial"]) in wanted]
     if not curves:
         return None
+    missing = [p["step"] for c in curves for p in c if metric not in p]
+    if missing:
+        raise ValueError(f"curve_stats: {dataset} / {column} has evaluations without {metric!r} "
+                         f"(steps {sorted(set(missing))[:5]}): only the maze tests record a success rate")
     steps = sorted(set.intersection(*({p["step"] for p in c} for c in curves)))
-    y = np.array([[next(p["normalized_mean"] for p in c if p["step"] == s) for s in steps] for c in curves])
+    scale = CURVE_METRICS[metric]
+    y = np.array([[scale * next(p[metric] for p in c if p["step"] == s) for s in steps] for c in curves])
     return {"steps": np.array(steps), "mean": y.mean(0), "std": y.std(0), "n": len(curves)}
 
 

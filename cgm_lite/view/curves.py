@@ -3,13 +3,13 @@ standard deviation (from :func:`cgm_lite.experiments.results.curve_stats`)."""
 from __future__ import annotations
 
 
-def plot_curves(ax, curves: dict[str, dict | None], title: str = "") -> None:
+def plot_curves(ax, curves: dict[str, dict | None], title: str = "", ylabel: str = "normalised score") -> None:
     """One line per label with its band; a label whose curve is ``None`` (no finished seed) is skipped."""
     for label, c in curves.items():
         if c is None:
             continue
         line, = ax.plot(c["steps"], c["mean"], marker="o", ms=3, label=f"{label} ({c['n']} seed{'s' * (c['n'] > 1)})")
         ax.fill_between(c["steps"], c["mean"] - c["std"], c["mean"] + c["std"], color=line.get_color(), alpha=0.2)
-    ax.set(xlabel="updates", ylabel="normalised score", title=title)
+    ax.set(xlabel="updates", ylabel=ylabel, title=title)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7)
