@@ -107,15 +107,17 @@ def experiment_tables() -> str:
     return "\n\n".join(out)
 
 
-def maze_tables() -> str:
-    """The maze grid's success rates and scores (notebook 09 shows the same table), and its compute."""
+def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
+    """The maze grids' success rates and scores (notebook 09 shows the same tables), and their compute."""
     sys.path.insert(0, str(ROOT))
     from cgm_lite.experiments import results as R
-    spec = R.load_spec(ROOT / "experiments" / "mazes.toml")
-    res = R.load_results(spec)
-    cpu = sum(r["times"]["train_cpu_seconds"] for r in res.values()) / 3600
-    return f"mazes: {len(res)} trials finished, {cpu:.1f} CPU-hours of training\n\n" + R.success_markdown(spec)
-
+    out = []
+    for name in specs:
+        spec = R.load_spec(ROOT / "experiments" / f"{name}.toml")
+        res = R.load_results(spec)
+        cpu = sum(r["times"]["train_cpu_seconds"] for r in res.values()) / 3600
+        out.append(f"{name}: {len(res)} trials finished, {cpu:.1f} CPU-hours of training\n\n" + R.success_markdown(spec))
+    return "\n".join(out)
 
 if __name__ == "__main__":
     print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), maze_tables(), sep="\n\n")
