@@ -14,6 +14,7 @@ thread. Writes benchmarks/results/throughput.json.
 
     .venv/bin/python benchmarks/bench_throughput.py            # one thread, lesson and paper sizes
     .venv/bin/python benchmarks/bench_throughput.py --trials   # + trials/hour on 2 cores (both idle!)
+    .venv/bin/python benchmarks/bench_throughput.py --floor    # how far the lesson update can go, see floor()
 """
 from __future__ import annotations
 
@@ -31,18 +32,23 @@ from cgm_lite.agents.registry import build_model
 from cgm_lite.config import preset
 from cgm_lite.experiments.train import make_optimizer, update_step
 from cgm_lite.layers import use_fast_dropout
-from cgm_lite.utils import set_seed, write_result
+from cgm_lite.utils import cpu_description, has_bf16_units, set_seed, write_result
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_updates import ACT, OBS, time_round_robin, window_batch  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "throughput.json"
+FLOOR_OUT = Path(__file__).parent / "results" / "throughput_floor.json"
+MATMUL_OPS = ("aten::mm", "aten::addmm", "aten::bmm", "aten::baddbmm", "aten::mkldnn_convolution",
+              "aten::convolution_backward", "aten::_scaled_dot_product_flash_attention_for_cpu",
+              "aten::_scaled_dot_product_flash_attention_for_cpu_backward")
 ALGOS = ("cgm", "cgm-noae", "dt", "act")
 
 
-def make(algo: str, size: str, path: str):
-    """(model, update closure, cfg) of ``algo`` at ``size`` on the ``old`` or the ``new`` path."""
-    cfg = preset(size, algo)
+def make(algo: str, size: str, path: str, train: dict | None = None):
+    """(model, update closure, cfg) of ``algo`` at ``size`` on the ``old`` or the ``new`` path;
+    ``train``: overrides of the training config (e.g. {"batch_size": 2})."""
+    cfg = preset(size, algo).override({"train": train or {}})
     if path == "old":
         cfg = cfg.override({"train": {"bf16": False}})
     set_seed(0)
@@ -96,6 +102,39 @@ def trials_per_hour(algo: str, updates: int) -> dict:
                                             "2 trials x 1 thread": round(two_one_thread * 3600 / 20000, 2)}}
 
 
+def floor(algo: str, warmup: int, updates: int, profiled: int = 5) -> dict:
+    """How much of one lesson update is left if all element-wise work cost nothing.
+
+    On the fastest path for this CPU (today's, with bf16 only where the CPU has bf16 units) it measures,
+    taking turns with the old path: the update at the recipe's batch, and the same update at batch 2,
+    whose time is the part that does not grow with the batch (one Python and dispatcher call per op, the
+    optimiser over the same parameters). A profile of ``profiled`` updates at the recipe's batch gives the
+    share of the matrix products (the ops of ``MATMUL_OPS``, self time). ``bound_speedup`` = today's time
+    / (batch-2 time + matrix products' time): the speed-up an implementation with the same ops and
+    infinitely fast element-wise kernels would reach (``bound_speedup_vs_old``: over the old path, which
+    the issue's 2x counts from); more needs fewer ops (fused kernels), not faster ones."""
+    from torch.profiler import profile
+    bf16 = has_bf16_units(cpu_description())
+    batch = preset("lesson", algo).train.batch_size
+    old = make(algo, "lesson", "old")[1]
+    full = make(algo, "lesson", "new", {"bf16": bf16})[1]
+    tiny = make(algo, "lesson", "new", {"bf16": bf16, "batch_size": 2})[1]
+    times = time_round_robin({"old": old, "full": full, "tiny": tiny}, warmup, updates)
+    with profile() as prof:
+        for _ in range(profiled):
+            full()
+    events = prof.key_averages()
+    total = sum(e.self_cpu_time_total for e in events)
+    matmul = sum(e.self_cpu_time_total for e in events if e.key in MATMUL_OPS)
+    ms = {k: statistics.median(v) for k, v in times.items()}
+    ms_matmul = ms["full"] * matmul / total
+    return {"algo": algo, "bf16": bf16, "batch_size": batch, "ms_update_old": round(ms["old"], 2),
+            "ms_update": round(ms["full"], 2), "ms_update_batch2": round(ms["tiny"], 2),
+            "matmul_share": round(matmul / total, 3), "ms_matmul": round(ms_matmul, 2),
+            "bound_speedup": round(ms["full"] / (ms["tiny"] + ms_matmul), 3),
+            "bound_speedup_vs_old": round(ms["old"] / (ms["tiny"] + ms_matmul), 3)}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
@@ -104,9 +143,22 @@ def main(argv=None):
     ap.add_argument("--algos", nargs="*", default=list(ALGOS))
     ap.add_argument("--sizes", nargs="*", default=["lesson", "paper"])
     ap.add_argument("--trials", action="store_true", help="also measure trials/hour on 2 cores")
-    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--floor", action="store_true", help="only the lesson floor (floor()), to --out "
+                    "(default benchmarks/results/throughput_floor.json)")
+    ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.floor:
+        rows = []
+        for algo in args.algos:
+            rows.append(floor(algo, args.warmup, args.updates))
+            print(rows[-1], flush=True)
+        write_result(args.out or FLOOR_OUT, {
+            "what": "one lesson update on this CPU's fastest path: its time, the time at batch 2 (the part "
+                    "that does not grow with the batch), the matrix products' share (profiler, self time), "
+                    "and bound_speedup = time / (batch-2 time + matrix products); _vs_old: the old path's time over the same",
+            "threads": args.threads, "warmup": args.warmup, "updates": args.updates, "results": rows})
+        return
     peak = {"fp32": round(matmul_peak(torch.float32), 1), "bf16": round(matmul_peak(torch.bfloat16), 1)}
     print(f"matmul peak, {args.threads} thread(s): fp32 {peak['fp32']} GFLOP/s, bf16 {peak['bf16']} GFLOP/s")
     rows = []
@@ -127,7 +179,7 @@ def main(argv=None):
     trials = [trials_per_hour(a, 100) for a in ("cgm",)] if args.trials else []
     for t in trials:
         print("trials/hour on 2 cores:", t)
-    write_result(args.out, {
+    write_result(args.out or OUT, {
         "what": "ms per training update, the path before issue #17 (old) and today's (new), one process",
         "old": "fp32, torch dropout (bernoulli per element), AdamW per-tensor loop",
         "new": "the recipe's dtype (bf16 autocast for the sequence models), cheap dropout masks, fused AdamW",

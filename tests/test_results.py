@@ -172,7 +172,7 @@ def test_success_markdown_by_hand(tmp_path):
         p.write_text(json.dumps(r))
     rows = R.success_markdown(spec, tmp_path).strip().splitlines()
     assert rows[2] == "| pointmaze-umaze | cgm | 2/2 | 60 ± 20 % | 40.0 ± 20.0 |"  # (80, 40) and (60, 20)
-    assert rows[3] == "| pointmaze-umaze | dt | 1/2 | not recorded | 6.0 ± 0.0 |"
+    assert rows[3] == "| pointmaze-umaze | dt | 1/2 | not recorded | 6.0 |"  # one seed: no spread shown
     assert len(rows) == 4  # pointmaze-medium has no finished trial: no row
     empty = G.spec_from_dict({"datasets": ["pointmaze-large"], "algos": ["bc"], "seeds": [0], "updates": 5}, "e")
     (tmp_path / "e").mkdir()

@@ -130,10 +130,16 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
     return "\n".join(lines) + "\n"
 
 
+def _mean_pm_std(values: list[float], fmt: str) -> str:
+    """"mean ± std" (population std) over several values; the value alone for one (no spread to show)."""
+    m, sd = mean_std(values)
+    return fmt.format(m) if len(values) == 1 else f"{fmt.format(m)} ± {fmt.format(sd)}"
+
+
 def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str:
     """The maze grid's table: per dataset and algo, the success rate and the normalised score of the last
-    point of each curve, mean +- std over the finished seeds (done/planned); rows without a finished trial
-    are left out. A trial that recorded no success rate (none before the maze tests reported it) says so."""
+    point of each curve, mean ± std (population) over the finished seeds (done/planned), the value alone
+    for a single seed; rows without a finished trial are left out. A trial that recorded no success rate (none before the maze tests reported it) says so."""
     res = load_results(spec, results_root)
     lines = ["| dataset | algo | seeds | success rate | normalised score |", "|---|---|---|---|---|"]
     for ds in spec.datasets:
@@ -142,9 +148,9 @@ def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) ->
             if not rs:
                 continue
             succ = [100 * r["score"]["success_rate"] for r in rs if "success_rate" in r["score"]]
-            s_txt = "not recorded" if not succ else "{:.0f} ± {:.0f} %".format(*mean_std(succ))
-            m, sd = mean_std([r["score"]["normalized_mean"] for r in rs])
-            lines.append(f"| {ds} | {algo} | {len(rs)}/{len(spec.seeds)} | {s_txt} | {m:.1f} ± {sd:.1f} |")
+            s_txt = "not recorded" if not succ else _mean_pm_std(succ, "{:.0f}") + " %"
+            score = _mean_pm_std([r["score"]["normalized_mean"] for r in rs], "{:.1f}")
+            lines.append(f"| {ds} | {algo} | {len(rs)}/{len(spec.seeds)} | {s_txt} | {score} |")
     if len(lines) == 2:
         lines.append("| (no trial finished yet) | | | | |")
     return "\n".join(lines) + "\n"
