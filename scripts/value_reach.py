@@ -103,7 +103,8 @@ def main(argv=None) -> int:
                     sel = mask & m
                     moves[f"{where}_{kind}"] = {"mean_ae": float(ae.advantages[sel].mean()), "n": int(sel.sum())}
             runs.append({"sigma": sigma, "gamma": gamma, "lam": lam, "value_steps": steps,
-                         "fit_cpu_seconds": round(cpu, 1), "mean_v_by_bfs_distance": by_dist, "moves": moves})
+                         "fit_cpu_seconds": round(cpu, 1), "mean_v_by_bfs_distance": by_dist, "moves": moves,
+                         "command": "python " + " ".join(sys.argv)})  # the file's "command" is the last call's
             print(sigma, gamma, lam, steps, moves, flush=True)
         # written after every fit: an interrupted run keeps what it finished, and the same command resumes
         write_result(args.out, {"what": "V(s) and advantage labels against the expectile, the discount, the "
