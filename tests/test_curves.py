@@ -18,7 +18,9 @@ def test_plot_curves_draws_mean_and_band_and_skips_missing():
     assert ax.get_ylabel() == "normalised score"
     plt.close(fig)
     fig, ax = plt.subplots()
-    plot_curves(ax, {"cgm": dict(c, n=1)}, ylabel="success rate (%)")
+    plot_curves(ax, {"cgm": dict(c, n=1)}, ylabel="success rate (%)", styles={"cgm": {"color": "red", "ls": "--"}})
     assert ax.get_ylabel() == "success rate (%)"
+    assert ax.lines[0].get_color() == "red" and ax.lines[0].get_linestyle() == "--"
+    assert ax.lines[0].get_marker() == "o"  # the default marker stays unless a style replaces it
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["cgm (1 seed)"]
     plt.close(fig)
