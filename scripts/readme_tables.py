@@ -92,17 +92,17 @@ def checkpoint_table() -> str:
 
 
 def experiment_tables() -> str:
-    """Table 3 beside the published numbers (its cgm-noae column is ablation I), and the compute the
-    grids took."""
+    """Table 3 beside the published numbers (its cgm-noae column is ablation I), for the fp32 grid and the
+    earlier bf16 one, and the compute the grids took."""
     sys.path.insert(0, str(ROOT))
     from cgm_lite.experiments import results as R
     out = []
-    for name in ("table3", "ablation2"):
+    for name in ("table3", "table3_bf16", "ablation2"):
         spec = R.load_spec(ROOT / "experiments" / f"{name}.toml")
         res = R.load_results(spec)
         cpu = sum(r["times"]["train_cpu_seconds"] for r in res.values()) / 3600
         out.append(f"{name}: {len(res)} trials finished, {cpu:.1f} CPU-hours of training")
-        if name == "table3":
+        if name.startswith("table3") and res:
             out.append(R.table3_markdown(spec))
     return "\n\n".join(out)
 
@@ -118,6 +118,7 @@ def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
         cpu = sum(r["times"]["train_cpu_seconds"] for r in res.values()) / 3600
         out.append(f"{name}: {len(res)} trials finished, {cpu:.1f} CPU-hours of training\n\n" + R.success_markdown(spec))
     return "\n".join(out)
+
 
 if __name__ == "__main__":
     print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), maze_tables(), sep="\n\n")

@@ -182,6 +182,14 @@ def test_aggregate_gives_mean_and_std_over_seeds(tmp_path):
     assert (tmp_path / "t" / "table.csv").read_text().splitlines()[1] == "hopper-medium-replay,cgm,3,3,20.0,8.16"
 
 
+def test_mean_pm_std_shows_the_spread_only_over_several_seeds():
+    assert G.mean_pm_std([10.0, 20.0, 30.0]) == "20.0 ± 8.2"      # population std sqrt(200/3)
+    assert G.mean_pm_std([0.5, 1.0], "{:.2f}") == "0.75 ± 0.25"
+    assert G.mean_pm_std([46.71]) == "46.7"                         # one seed: no "± 0.0"
+    with pytest.raises(ValueError, match="at least one value"):
+        G.mean_pm_std([])
+
+
 # ---- the tiny grid on Ray ----
 
 def grid_cmd(tmp_path, *extra):

@@ -96,8 +96,8 @@ def test_table3_marks_our_best_and_the_published_best_apart(store, tmp_path):
     lines = R.table3_markdown(spec, root, pub).splitlines()
     assert lines[0] == "| dataset | ours: cgm | ours: dt | published: bc | published: dt |"
     # hopper-medium: cgm 30.0 (2 seeds) < dt 50.0 (1 seed); published bc 60 > dt 50
-    assert lines[2] == "| hopper-medium | 30.0 ± 10.0 (2/2) | **50.0 ± 0.0 (1/2)** | **60.0** | 50.0 |"
-    assert lines[3] == "| hopper-medium-replay | **3.0 ± 0.0 (1/2)** | — | — | — |"
+    assert lines[2] == "| hopper-medium | 30.0 ± 10.0 (2/2) | **50.0 (1/2)** | **60.0** | 50.0 |"
+    assert lines[3] == "| hopper-medium-replay | **3.0 (1/2)** | — | — | — |"
 
 
 def test_the_published_file_names_a_source_for_every_column():
@@ -177,3 +177,22 @@ def test_success_markdown_by_hand(tmp_path):
     empty = G.spec_from_dict({"datasets": ["pointmaze-large"], "algos": ["bc"], "seeds": [0], "updates": 5}, "e")
     (tmp_path / "e").mkdir()
     assert "(no trial finished yet)" in R.success_markdown(empty, tmp_path)
+
+
+def test_paired_scores_keeps_only_the_trials_both_grids_finished(store):
+    spec, root = store
+    other = G.spec_from_dict({"datasets": ["hopper-medium", "walker2d-medium"], "algos": ["cgm", "dt"],
+                              "seeds": [0, 1], "updates": 20}, "o")
+    (root / "o").mkdir()
+    write(root / "o", "hopper-medium", "cgm", 1, [0.0, 35.0])      # shared with s
+    write(root / "o", "walker2d-medium", "dt", 1, [9.0, 6.0])      # shared with s
+    write(root / "o", "walker2d-medium", "cgm", 0, [1.0, 1.0])     # only in o
+    for name, fp in (("s", "x"), ("o", "y")):                     # another dataset for one pair
+        p = root / name / "walker2d-medium__dt__seed1.json"
+        r = json.loads(p.read_text())
+        p.write_text(json.dumps(r | {"dataset_fingerprint": fp}))
+    rows = R.paired_scores(spec, other, root)
+    assert [(r["id"], r["column"], r["seed"], r["a"], r["b"], r["same_data"]) for r in rows] == [
+        ("hopper-medium__cgm__seed1", "cgm", 1, 40.0, 35.0, True),
+        ("walker2d-medium__dt__seed1", "dt", 1, 8.0, 6.0, False)]
+    assert sorted(r["id"] for r in R.paired_scores(other, other, root)) == sorted(R.load_results(other, root))

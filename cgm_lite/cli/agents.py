@@ -25,9 +25,9 @@ ALIASES = {"--steps": "train.steps", "--lam": "gae.lam", "--bf16": "train.bf16"}
 PIPELINE_EVAL_EVERY = 2500  # the pipeline's learning curve: an evaluation every 2,500 updates
 
 # What the pipeline's time-left display expects a stage to cost before it starts, in seconds per unit,
-# measured on the 2-core reference machine with one thread (the table3 trials of data/results/table3/ and
-# the `pipeline` logs of 2026-12-16). Only stages not yet started use them, scaled by how fast this machine
-# ran the finished ones; a running stage is timed by its own rate.
+# measured on the 2-core reference machine with one thread (the bf16 trials of data/results/table3_bf16/
+# and the `pipeline` logs of 2026-12-16). Only stages not yet started use them, scaled by how fast this
+# machine ran the finished ones; a running stage is timed by its own rate.
 SECONDS_PER = {"transition generated": 1 / 6500, "V update": 1 / 410, "c(s) update": 1 / 460,
                "transition relabelled": 1e-5, "episode step": 2e-4}
 SECONDS_PER_UPDATE = {"windows": 0.035, "bc": 0.0022, "rvs": 0.0022, "iql": 0.0086, "cql": 0.1}

@@ -440,6 +440,15 @@ def mean_std(xs: list[float]) -> tuple[float | None, float | None]:
     return statistics.fmean(xs), statistics.pstdev(xs) if len(xs) > 1 else 0.0
 
 
+def mean_pm_std(xs: list[float], fmt: str = "{:.1f}") -> str:
+    """"mean ± std" (:func:`mean_std`) of ``xs`` formatted with ``fmt``; the value alone for one (no spread
+    to show). ``xs`` must not be empty."""
+    if not xs:
+        raise ValueError("mean_pm_std needs at least one value")
+    m, sd = mean_std(xs)
+    return fmt.format(m) if len(xs) == 1 else f"{fmt.format(m)} ± {fmt.format(sd)}"
+
+
 def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, write: bool = True) -> tuple[str, list[dict]]:
     """Mean +- std over seeds of each (dataset, algo, variant): a Markdown table and CSV rows.
 
@@ -458,10 +467,11 @@ def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, write: bo
             rows.append({"dataset": ds, "algo": c, "n": len(xs), "of": len(spec.seeds),
                          "mean": None if mean is None else round(mean, 2),
                          "std": None if std is None else round(std, 2)})
-            line.append("—" if mean is None else f"{mean:.1f} ± {std:.1f} ({len(xs)}/{len(spec.seeds)})")
+            line.append("—" if mean is None else f"{mean_pm_std(xs)} ({len(xs)}/{len(spec.seeds)})")
         md.append(f"| {ds} | {' | '.join(line)} |")
     text = (f"Normalised score (last point of the learning curve, {spec.eval_episodes} episodes), mean ± std "
-            f"over seeds (done/planned); {spec.preset} preset, {spec.updates} updates.\n\n" + "\n".join(md) + "\n")
+            f"over seeds (the value alone for one; done/planned); {spec.preset} preset, {spec.updates} "
+            f"updates.\n\n" + "\n".join(md) + "\n")
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=["dataset", "algo", "n", "of", "mean", "std"])
     writer.writeheader()

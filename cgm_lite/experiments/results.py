@@ -5,6 +5,7 @@
     R.table3_markdown(spec)                   # Table 3: ours (mean +- std over seeds) beside published
     R.curve_stats(R.load_results(spec), "walker2d-medium-replay", "cgm")   # Fig. 6: mean / std per step
     R.env_averages(spec, "cgm-noae")          # Table 6 / 7: the average over each env's datasets
+    R.paired_scores(R.load_spec("experiments/table3_bf16.toml"), spec)   # the trials two grids share
 
 Everything here reads ``data/results/<spec>/`` (what :mod:`cgm_lite.experiments.grid` writes) and
 ``data/published.json`` (published D4RL numbers of the paper's baselines, with their sources); nothing
@@ -18,11 +19,12 @@ from pathlib import Path
 import numpy as np
 
 from cgm_lite.data.regenerated import ROOT, parse_name
-from cgm_lite.experiments.grid import RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec, mean_std, read_result, trials
+from cgm_lite.experiments.grid import (RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec, mean_pm_std,
+                                      mean_std, read_result, trials)
 from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
-           "best_per_row", "table3_markdown"]
+           "best_per_row", "table3_markdown", "success_markdown", "paired_scores"]
 
 PUBLISHED_FILE = ROOT / "data" / "published.json"
 
@@ -93,6 +95,23 @@ def env_averages(spec: GridSpec, column: str, results_root: str | Path = RESULTS
                   "datasets": len(e["means"]), "of": e["of"]} for env, e in out.items()}
 
 
+def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_ROOT) -> list[dict]:
+    """The trials two grids both finished (same dataset, algo, variant and seed; e.g. ``table3_bf16``
+    against ``table3``, whose recipes differ in precision only): one row per trial, in ``a``'s grid order,
+    {"id", "dataset", "column", "seed", "a", "b", "same_data"}: "a" / "b" the last-point normalised score
+    in each grid, "same_data" whether both trained on the same dataset (fingerprint)."""
+    ra, rb = load_results(a, results_root), load_results(b, results_root)
+    rows = []
+    for tid, r in ra.items():
+        if tid not in rb:
+            continue
+        t = Trial(**r["trial"])
+        rows.append({"id": tid, "dataset": t.dataset, "column": t.column, "seed": t.seed,
+                     "a": r["score"]["normalized_mean"], "b": rb[tid]["score"]["normalized_mean"],
+                     "same_data": r.get("dataset_fingerprint") == rb[tid].get("dataset_fingerprint")})
+    return rows
+
+
 def best_per_row(scores: dict[str, float | None]) -> set[str]:
     """The columns with the highest score of a row (ties all marked; missing scores ignored)."""
     known = {k: v for k, v in scores.items() if v is not None}
@@ -104,9 +123,9 @@ def best_per_row(scores: dict[str, float | None]) -> set[str]:
 
 def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
                     published_path: str | Path = PUBLISHED_FILE) -> str:
-    """The Table 3 analogue: our columns (mean +- std over seeds, done/planned) and the published ones,
-    the best of ours and the best published in each row in bold (marked separately: two different
-    datasets and scales)."""
+    """The Table 3 analogue: our columns (mean +- std over seeds, the value alone for one; done/planned)
+    and the published ones, the best of ours and the best published in each row in bold (marked
+    separately: two different datasets and scales)."""
     cells, pub = cell_scores(spec, results_root), published(published_path)
     ours = list(dict.fromkeys(c for _, c in cells))
     theirs = list(pub["sources"])
@@ -119,8 +138,8 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
         best_pub = best_per_row({c: row_pub.get(c) for c in theirs})
         cell = []
         for c in ours:
-            m, s = stats[c]
-            text = "—" if m is None else f"{m:.1f} ± {s:.1f} ({len(cells[(ds, c)])}/{len(spec.seeds)})"
+            done = cells[(ds, c)]
+            text = "—" if not done else f"{mean_pm_std(done, '{:.1f}')} ({len(done)}/{len(spec.seeds)})"
             cell.append(f"**{text}**" if c in best_ours else text)
         for c in theirs:
             v = row_pub.get(c)
@@ -130,16 +149,11 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
     return "\n".join(lines) + "\n"
 
 
-def _mean_pm_std(values: list[float], fmt: str) -> str:
-    """"mean ± std" (population std) over several values; the value alone for one (no spread to show)."""
-    m, sd = mean_std(values)
-    return fmt.format(m) if len(values) == 1 else f"{fmt.format(m)} ± {fmt.format(sd)}"
-
-
 def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str:
     """The maze grid's table: per dataset and algo, the success rate and the normalised score of the last
     point of each curve, mean ± std (population) over the finished seeds (done/planned), the value alone
-    for a single seed; rows without a finished trial are left out. A trial that recorded no success rate (none before the maze tests reported it) says so."""
+    for a single seed; rows without a finished trial are left out. A trial that recorded no success rate
+    (none before the maze tests reported it) says so."""
     res = load_results(spec, results_root)
     lines = ["| dataset | algo | seeds | success rate | normalised score |", "|---|---|---|---|---|"]
     for ds in spec.datasets:
@@ -148,8 +162,8 @@ def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) ->
             if not rs:
                 continue
             succ = [100 * r["score"]["success_rate"] for r in rs if "success_rate" in r["score"]]
-            s_txt = "not recorded" if not succ else _mean_pm_std(succ, "{:.0f}") + " %"
-            score = _mean_pm_std([r["score"]["normalized_mean"] for r in rs], "{:.1f}")
+            s_txt = "not recorded" if not succ else mean_pm_std(succ, "{:.0f}") + " %"
+            score = mean_pm_std([r["score"]["normalized_mean"] for r in rs], "{:.1f}")
             lines.append(f"| {ds} | {algo} | {len(rs)}/{len(spec.seeds)} | {s_txt} | {score} |")
     if len(lines) == 2:
         lines.append("| (no trial finished yet) | | | | |")
