@@ -190,11 +190,61 @@ def test_mean_pm_std_shows_the_spread_only_over_several_seeds():
         G.mean_pm_std([])
 
 
+# ---- parking cut-off trials (to continue them on another machine) ----
+
+def fake_checkpoint(folder, step, extra=b"V"):
+    import torch
+    folder.mkdir(parents=True, exist_ok=True)
+    torch.save({"step": step}, folder / "checkpoint.pt")
+    (folder / "advantage_stage.pt").write_bytes(extra)
+
+
+def test_park_copies_cut_off_trials_and_drops_finished_ones(tmp_path):
+    s = spec(seeds=[0, 1, 2])
+    results, cache, parked = tmp_path / "results", tmp_path / "cache", tmp_path / "parked"
+    (results / "t").mkdir(parents=True)
+    ids = [t.id for t in G.trials(s)]
+    (results / "t" / f"{ids[0]}.json").write_text(json.dumps({"format": G.RESULT_FORMAT}))  # seed 0 done
+    fake_checkpoint(cache / "t" / ids[0], 100)
+    fake_checkpoint(parked / "t" / ids[0], 60)            # a stale parked copy of the finished trial
+    fake_checkpoint(cache / "t" / ids[1], 30, b"V1")       # cut off at step 30
+    fake_checkpoint(parked / "t" / ids[2], 70)            # parked elsewhere, further on than this cache
+    fake_checkpoint(cache / "t" / ids[2], 20)
+    out = G.park(s, results, cache, parked)
+    assert out["parked"] == {ids[1]: 30, ids[2]: 70} and out["removed"] == [ids[0]]
+    assert not (parked / "t" / ids[0]).exists()
+    assert (parked / "t" / ids[1] / "advantage_stage.pt").read_bytes() == b"V1"
+    assert out["bytes"] == sum(f.stat().st_size for d in (ids[1], ids[2]) for f in (parked / "t" / d).iterdir())
+
+
+def test_unpark_takes_the_parked_checkpoint_only_when_it_is_further_on(tmp_path):
+    s = spec(seeds=[0, 1, 2])
+    cache, parked = tmp_path / "cache", tmp_path / "parked"
+    ids = [t.id for t in G.trials(s)]
+    for i, step in enumerate((40, 40, 40)):
+        fake_checkpoint(parked / "t" / ids[i], step, b"P")
+    fake_checkpoint(cache / "t" / ids[1], 90, b"C")        # the cache is further on: kept
+    fake_checkpoint(cache / "t" / ids[2], 10, b"C")        # the cache is behind: replaced
+    taken = G.unpark(s, G.trials(s), cache, parked)        # ids[0]: no cache at all (a fresh clone)
+    assert taken == {ids[0]: 40, ids[2]: 40}
+    assert [(cache / "t" / i / "advantage_stage.pt").read_bytes() for i in ids] == [b"P", b"C", b"P"]
+
+
+def test_grid_park_command_says_what_it_parked(tmp_path):
+    s = G.load_spec(TINY)
+    t = G.trials(s)[0]
+    fake_checkpoint(tmp_path / "cache" / s.name / t.id, 25)
+    out = subprocess.run(grid_cmd(tmp_path, "--park"), capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert f"[grid] parked {t.id} at step 25" in out.stdout and "1 trial(s) parked in" in out.stdout
+    assert (tmp_path / "parked" / s.name / t.id / "checkpoint.pt").exists()
+
+
 # ---- the tiny grid on Ray ----
 
 def grid_cmd(tmp_path, *extra):
     return [sys.executable, "-m", "cgm_lite", "grid", str(TINY), "--results", str(tmp_path / "results"),
-            "--cache", str(tmp_path / "cache"), *extra]
+            "--cache", str(tmp_path / "cache"), "--parked", str(tmp_path / "parked"), *extra]
 
 
 def ray_pids() -> set[int]:

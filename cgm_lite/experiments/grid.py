@@ -13,7 +13,10 @@ One results store: ``data/results/<spec name>/`` (committed, small) holds ``spec
 per trial (spec, seed, dataset fingerprint, library versions, curve, score, times); the checkpoints live
 in ``cache/grid/<spec name>/`` (git-ignored). Resumable: running the same command again skips every trial
 with a readable result, and a trial that was cut off continues from its last checkpoint and ends with the
-weights and curve of an uninterrupted run (``train``'s exact resume).
+weights and curve of an uninterrupted run (``train``'s exact resume). To continue on another machine (a
+fresh clone has no cache), ``grid SPEC --park`` copies the cut-off trials' checkpoints to
+``data/parked/<spec name>/`` (a few MB, to commit); the grid continues a trial from there when its cache
+has no newer checkpoint, and removes the parked copy once the trial has finished.
 
 Network: the local Ray starts no dashboard and no client server; its own gRPC services (gcs_server,
 raylet, workers) listen on the machine's interfaces, not on 127.0.0.1 only -- Ray 2.61 offers no switch
@@ -47,6 +50,7 @@ from cgm_lite.utils import atomic_write_bytes, atomic_write_json, check_arg, cpu
 
 RESULTS_ROOT = ROOT / "data" / "results"
 CACHE_ROOT = ROOT / "cache" / "grid"
+PARKED_ROOT = ROOT / "data" / "parked"   # cut-off trials' checkpoints, committed to move between machines
 RESULT_FORMAT = "cgm_lite-trial-1"
 CGM_ALGOS = ("cgm", "cgm-noae")  # the algorithms built on the CGM network: ablation II applies to them
 FULL = "full"  # the variant without an ablation
@@ -233,6 +237,67 @@ def read_result(path: Path) -> dict | None:
         return None
 
 
+def _checkpoint_step(folder: Path) -> int:
+    """The step of ``folder/checkpoint.pt`` (-1 if there is none)."""
+    import torch
+
+    ckpt = folder / "checkpoint.pt"
+    return int(torch.load(ckpt, map_location="cpu", weights_only=True)["step"]) if ckpt.exists() else -1
+
+
+def _copy_folder(src: Path, dst: Path) -> None:
+    """Copy the files of ``src`` into ``dst``, each written atomically (the checkpoint last)."""
+    for f in sorted(src.iterdir(), key=lambda f: f.name == "checkpoint.pt"):
+        if f.is_file() and not f.name.startswith("."):
+            atomic_write_bytes(dst / f.name, f.read_bytes())
+
+
+def park(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: str | Path = CACHE_ROOT,
+         parked_root: str | Path = PARKED_ROOT) -> dict:
+    """Copy the cut-off trials of ``spec`` (a checkpoint in the cache, no result yet) from
+    ``cache_root/<spec>/<id>/`` to ``parked_root/<spec>/<id>/``, and remove the parked copies of trials that
+    have a result now. Commit the parked folder and a grid on another machine continues those trials
+    (:func:`unpark`). Returns {"parked": {id: step}, "removed": [id], "bytes": total parked size}."""
+    results_dir, cache_dir = Path(results_root) / spec.name, Path(cache_root) / spec.name
+    parked_dir = Path(parked_root) / spec.name
+    out = {"parked": {}, "removed": [], "bytes": 0}
+    for t in trials(spec):
+        src, dst = cache_dir / t.id, parked_dir / t.id
+        if read_result(results_dir / f"{t.id}.json") is not None:
+            if dst.exists():
+                _remove_folder(dst)
+                out["removed"].append(t.id)
+            continue
+        step = _checkpoint_step(src)
+        if step > _checkpoint_step(dst):
+            _copy_folder(src, dst)
+        if dst.exists():
+            out["parked"][t.id] = _checkpoint_step(dst)
+            out["bytes"] += sum(f.stat().st_size for f in dst.iterdir())
+    return out
+
+
+def unpark(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROOT,
+           parked_root: str | Path = PARKED_ROOT) -> dict[str, int]:
+    """Before a grid runs ``todo``: copy each parked trial whose checkpoint is further on than the cache's
+    (or the cache has none) into the cache. Returns {id: step} of the trials continued from parked copies."""
+    cache_dir, parked_dir = Path(cache_root) / spec.name, Path(parked_root) / spec.name
+    taken = {}
+    for t in todo:
+        src = parked_dir / t.id
+        step = _checkpoint_step(src)
+        if step > _checkpoint_step(cache_dir / t.id):
+            _copy_folder(src, cache_dir / t.id)
+            taken[t.id] = step
+    return taken
+
+
+def _remove_folder(folder: Path) -> None:
+    for f in folder.iterdir():
+        f.unlink()
+    folder.rmdir()
+
+
 def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) -> dict:
     """Train and evaluate one trial (resuming its checkpoint), write its result JSON, return it."""
     import torch
@@ -332,9 +397,10 @@ def bf16_warning(spec: GridSpec, trials: list[Trial], cpu: str) -> str | None:
 
 def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: str | Path = CACHE_ROOT,
              address: str | None = None, max_concurrent: int | None = None, ray_temp: str | Path | None = None,
-             heartbeat: float = 60.0, only: dict | None = None) -> dict:
+             heartbeat: float = 60.0, only: dict | None = None, parked_root: str | Path = PARKED_ROOT) -> dict:
     """Run every trial of ``spec`` (or of the part ``only`` selects, see :func:`select`) that has no result
-    yet on Ray; returns {"done", "ran", "failed"} over those trials."""
+    yet on Ray, continuing parked trials (:func:`unpark`); returns {"done", "ran", "failed"} over those
+    trials."""
     import ray
 
     results_dir, cache_dir = Path(results_root) / spec.name, Path(cache_root) / spec.name
@@ -354,6 +420,8 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
     warning = bf16_warning(spec, todo, cpu_description())
     if warning:
         print(warning, flush=True)
+    for tid, step in unpark(spec, todo, cache_root, parked_root).items():
+        print(f"[grid] {tid}: continues from its parked checkpoint (step {step})", flush=True)
     from cgm_lite.data.regenerated import load_dataset
     for name in sorted({t.dataset for t in todo}):  # generated once, here, not by two workers at once
         load_dataset(name, size=spec.dataset_size, seed=0)
@@ -396,6 +464,8 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
                     r = ray.get(ref)
                     durations.append(took)
                     ran += 1
+                    if (Path(parked_root) / spec.name / t.id).exists():  # finished: the parked copy is stale
+                        _remove_folder(Path(parked_root) / spec.name / t.id)
                     print(f"[grid] {t.id}: {r['score']['normalized_mean']:.1f} +- {r['score']['normalized_std']:.1f}"
                           f" after {r['updates']} updates ({took / 60:.1f} min)", flush=True)
                 except Exception as e:  # noqa: BLE001 - a failed trial is reported, the others go on
