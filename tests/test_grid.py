@@ -230,6 +230,27 @@ def test_unpark_takes_the_parked_checkpoint_only_when_it_is_further_on(tmp_path)
     assert [(cache / "t" / i / "advantage_stage.pt").read_bytes() for i in ids] == [b"P", b"C", b"P"]
 
 
+def test_park_and_unpark_skip_checkpoints_of_other_settings_or_unreadable(tmp_path, capsys):
+    import torch
+    fp32 = spec(seeds=[0, 1], overrides={"train": {"bf16": False}})
+    bf16 = spec(seeds=[0, 1])
+    t0, t1 = G.trials(fp32)
+    cache, parked = tmp_path / "cache", tmp_path / "parked"
+    (cache / "t" / t0.id).mkdir(parents=True)
+    torch.save({"step": 40, "extra": {"run_config": G.trial_config(bf16, t0).to_dict()}},
+               cache / "t" / t0.id / "checkpoint.pt")             # a bf16 run under the fp32 grid's name
+    (cache / "t" / t1.id).mkdir(parents=True)
+    (cache / "t" / t1.id / "checkpoint.pt").write_bytes(b"version https://git-lfs...")  # not a checkpoint
+    assert G.park(fp32, tmp_path / "results", cache, parked)["parked"] == {}
+    err = capsys.readouterr().out
+    assert "train.bf16: True in the checkpoint, False now" in err and f"{t1.id}/checkpoint.pt not used" in err
+    assert not parked.exists()
+    torch.save({"step": 40, "extra": {"run_config": G.trial_config(fp32, t0).to_dict()}},
+               cache / "t" / t0.id / "checkpoint.pt")             # now the right settings
+    assert G.park(fp32, tmp_path / "results", cache, parked)["parked"] == {t0.id: 40}
+    assert G.unpark(bf16, [t0], tmp_path / "fresh", parked) == {}  # a grid with other settings takes nothing
+
+
 def test_grid_park_command_says_what_it_parked(tmp_path):
     s = G.load_spec(TINY)
     t = G.trials(s)[0]
@@ -238,6 +259,9 @@ def test_grid_park_command_says_what_it_parked(tmp_path):
     assert out.returncode == 0, out.stderr
     assert f"[grid] parked {t.id} at step 25" in out.stdout and "1 trial(s) parked in" in out.stdout
     assert (tmp_path / "parked" / s.name / t.id / "checkpoint.pt").exists()
+    bad = subprocess.run(grid_cmd(tmp_path, "--park", "--only", "seed=0"), capture_output=True, text=True,
+                         cwd=ROOT, timeout=120)
+    assert bad.returncode != 0 and "it takes no --only or --address" in bad.stderr
 
 
 # ---- the tiny grid on Ray ----

@@ -181,8 +181,8 @@ def test_success_markdown_by_hand(tmp_path):
 
 def test_paired_scores_keeps_only_the_trials_both_grids_finished(store):
     spec, root = store
-    other = G.spec_from_dict({"datasets": ["hopper-medium", "walker2d-medium"], "algos": ["cgm", "dt"],
-                              "seeds": [0, 1], "updates": 20}, "o")
+    other = G.spec_from_dict({"datasets": ["hopper-medium", "walker2d-medium"], "algos": ["cgm", "dt", "bc"],
+                              "seeds": [0, 1], "updates": 20, "overrides": {"train": {"bf16": False}}}, "o")
     (root / "o").mkdir()
     write(root / "o", "hopper-medium", "cgm", 1, [0.0, 35.0])      # shared with s
     write(root / "o", "walker2d-medium", "dt", 1, [9.0, 6.0])      # shared with s
@@ -192,7 +192,14 @@ def test_paired_scores_keeps_only_the_trials_both_grids_finished(store):
         r = json.loads(p.read_text())
         p.write_text(json.dumps(r | {"dataset_fingerprint": fp}))
     rows = R.paired_scores(spec, other, root)
-    assert [(r["id"], r["column"], r["seed"], r["a"], r["b"], r["same_data"]) for r in rows] == [
-        ("hopper-medium__cgm__seed1", "cgm", 1, 40.0, 35.0, True),
-        ("walker2d-medium__dt__seed1", "dt", 1, 8.0, 6.0, False)]
-    assert sorted(r["id"] for r in R.paired_scores(other, other, root)) == sorted(R.load_results(other, root))
+    assert [(r["id"], r["column"], r["seed"], r["a"], r["b"], r["settings"], r["same_data"]) for r in rows] == [
+        ("hopper-medium__cgm__seed1", "cgm", 1, 40.0, 35.0, ["train.bf16"], False),   # no fingerprints
+        ("walker2d-medium__dt__seed1", "dt", 1, 8.0, 6.0, ["train.bf16"], False)]
+    write(root / "s", "hopper-medium", "bc", 0, [3.0]), write(root / "o", "hopper-medium", "bc", 0, [3.5])
+    d = {k: v for k, v in spec.to_dict().items() if k != "name"} | {"algos": ["cgm", "dt", "bc"]}
+    with_bc = G.spec_from_dict(d, "s")
+    bc = [r for r in R.paired_scores(with_bc, other, root) if r["column"] == "bc"]
+    assert bc[0]["settings"] == []                                  # BC trains in fp32 in both recipes
+    longer = G.spec_from_dict({"datasets": ["hopper-medium"], "algos": ["cgm"], "seeds": [0], "updates": 40}, "l")
+    with pytest.raises(ValueError, match=r"differ in updates \(20 / 40\); only their config overrides"):
+        R.paired_scores(spec, longer, root)

@@ -33,6 +33,9 @@ def add_arguments(command: str, parser) -> None:
 def _grid(args) -> int:
     spec = load_spec(args.spec)
     if args.park:
+        if args.only or args.address:
+            raise SystemExit("--park copies every cut-off trial of the spec from this machine's cache: "
+                             "it takes no --only or --address")
         out = park(spec, args.results, args.cache, args.parked)
         for tid, step in out["parked"].items():
             print(f"[grid] parked {tid} at step {step}")

@@ -34,6 +34,7 @@ import io
 import json
 import os
 import platform
+import shutil
 import signal
 import socket
 import statistics
@@ -237,65 +238,91 @@ def read_result(path: Path) -> dict | None:
         return None
 
 
-def _checkpoint_step(folder: Path) -> int:
-    """The step of ``folder/checkpoint.pt`` (-1 if there is none)."""
-    import torch
+def _usable_step(folder: Path, spec: GridSpec, trial: Trial) -> int:
+    """The step of ``folder/checkpoint.pt`` if it is a readable checkpoint of ``trial`` with the settings
+    ``spec`` gives it (``train``'s resume check), else -1: none there, or one that is unreadable or was
+    trained otherwise (said, with the file, and left alone)."""
+    import torch  # here, not at the top: `cgm_lite results` reads JSON only and starts without torch
+
+    from cgm_lite.experiments.train import check_same_settings
 
     ckpt = folder / "checkpoint.pt"
-    return int(torch.load(ckpt, map_location="cpu", weights_only=True)["step"]) if ckpt.exists() else -1
+    if not ckpt.exists():
+        return -1
+    try:
+        state = torch.load(ckpt, map_location="cpu", weights_only=True)
+        check_same_settings(state.get("extra") or {}, {"run_config": trial_config(spec, trial).to_dict()}, ckpt)
+        return int(state["step"])
+    except Exception as e:  # noqa: BLE001 - a bad copy must not stop the grid: it is named and skipped
+        print(f"[grid] {ckpt} not used: {str(e).strip().splitlines()[-1][:300]}", flush=True)
+        return -1
 
 
 def _copy_folder(src: Path, dst: Path) -> None:
-    """Copy the files of ``src`` into ``dst``, each written atomically (the checkpoint last)."""
+    """Copy the files of ``src`` into ``dst``, each written atomically, the checkpoint last (a copy cut
+    short has no checkpoint, so it is never taken for a usable one)."""
     for f in sorted(src.iterdir(), key=lambda f: f.name == "checkpoint.pt"):
         if f.is_file() and not f.name.startswith("."):
             atomic_write_bytes(dst / f.name, f.read_bytes())
 
 
+def _drop_parked(folder: Path) -> bool:
+    """Remove a parked trial folder; False (and said) if that fails: a stale copy is never worth a crash."""
+    try:
+        shutil.rmtree(folder)
+        return True
+    except OSError as e:
+        print(f"[grid] could not remove the parked copy {folder} ({e}); remove it by hand", flush=True)
+        return False
+
+
+def drop_finished_parked(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
+                         parked_root: str | Path = PARKED_ROOT) -> list[str]:
+    """Remove the parked copies of ``spec``'s trials that have a result; returns their ids."""
+    results_dir, parked_dir = Path(results_root) / spec.name, Path(parked_root) / spec.name
+    return [t.id for t in trials(spec) if (parked_dir / t.id).exists()
+            and read_result(results_dir / f"{t.id}.json") is not None and _drop_parked(parked_dir / t.id)]
+
+
 def park(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: str | Path = CACHE_ROOT,
          parked_root: str | Path = PARKED_ROOT) -> dict:
-    """Copy the cut-off trials of ``spec`` (a checkpoint in the cache, no result yet) from
-    ``cache_root/<spec>/<id>/`` to ``parked_root/<spec>/<id>/``, and remove the parked copies of trials that
-    have a result now. Commit the parked folder and a grid on another machine continues those trials
-    (:func:`unpark`). Returns {"parked": {id: step}, "removed": [id], "bytes": total parked size}."""
+    """Copy the cut-off trials of ``spec`` (a usable checkpoint in the cache, no result yet) from
+    ``cache_root/<spec>/<id>/`` to ``parked_root/<spec>/<id>/`` unless the parked copy is as far on, and
+    remove the parked copies of trials that have a result now. Commit the parked folder and a grid on
+    another machine continues those trials (:func:`unpark`). Returns {"parked": {id: step}, "removed":
+    [id], "bytes": total parked size}."""
     results_dir, cache_dir = Path(results_root) / spec.name, Path(cache_root) / spec.name
     parked_dir = Path(parked_root) / spec.name
-    out = {"parked": {}, "removed": [], "bytes": 0}
+    check_spec_unchanged(spec, results_dir)
+    out = {"parked": {}, "removed": drop_finished_parked(spec, results_root, parked_root), "bytes": 0}
     for t in trials(spec):
         src, dst = cache_dir / t.id, parked_dir / t.id
         if read_result(results_dir / f"{t.id}.json") is not None:
-            if dst.exists():
-                _remove_folder(dst)
-                out["removed"].append(t.id)
             continue
-        step = _checkpoint_step(src)
-        if step > _checkpoint_step(dst):
+        step, parked_step = _usable_step(src, spec, t), _usable_step(dst, spec, t)
+        if step > parked_step:
             _copy_folder(src, dst)
-        if dst.exists():
-            out["parked"][t.id] = _checkpoint_step(dst)
+            parked_step = step
+        if parked_step >= 0:
+            out["parked"][t.id] = parked_step
             out["bytes"] += sum(f.stat().st_size for f in dst.iterdir())
     return out
 
 
 def unpark(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROOT,
            parked_root: str | Path = PARKED_ROOT) -> dict[str, int]:
-    """Before a grid runs ``todo``: copy each parked trial whose checkpoint is further on than the cache's
-    (or the cache has none) into the cache. Returns {id: step} of the trials continued from parked copies."""
+    """Before a grid runs ``todo``: copy each parked trial whose usable checkpoint is further on than the
+    cache's (or the cache has none) into the cache. Returns {id: step} of the trials taken from there."""
     cache_dir, parked_dir = Path(cache_root) / spec.name, Path(parked_root) / spec.name
     taken = {}
     for t in todo:
-        src = parked_dir / t.id
-        step = _checkpoint_step(src)
-        if step > _checkpoint_step(cache_dir / t.id):
-            _copy_folder(src, cache_dir / t.id)
+        if not (parked_dir / t.id).exists():
+            continue
+        step = _usable_step(parked_dir / t.id, spec, t)
+        if step > _usable_step(cache_dir / t.id, spec, t):
+            _copy_folder(parked_dir / t.id, cache_dir / t.id)
             taken[t.id] = step
     return taken
-
-
-def _remove_folder(folder: Path) -> None:
-    for f in folder.iterdir():
-        f.unlink()
-    folder.rmdir()
 
 
 def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) -> dict:
@@ -415,6 +442,8 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
           f"{len(todo)} to run", flush=True)
     results_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_json(results_dir / "spec.json", spec.to_dict())
+    for tid in drop_finished_parked(spec, results_root, parked_root):
+        print(f"[grid] {tid}: finished, its parked copy removed", flush=True)
     if not todo:
         return {"done": len(all_trials), "ran": 0, "failed": []}
     warning = bf16_warning(spec, todo, cpu_description())
@@ -464,10 +493,10 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
                     r = ray.get(ref)
                     durations.append(took)
                     ran += 1
-                    if (Path(parked_root) / spec.name / t.id).exists():  # finished: the parked copy is stale
-                        _remove_folder(Path(parked_root) / spec.name / t.id)
                     print(f"[grid] {t.id}: {r['score']['normalized_mean']:.1f} +- {r['score']['normalized_std']:.1f}"
                           f" after {r['updates']} updates ({took / 60:.1f} min)", flush=True)
+                    if (Path(parked_root) / spec.name / t.id).exists():  # finished: the parked copy is stale
+                        _drop_parked(Path(parked_root) / spec.name / t.id)
                 except Exception as e:  # noqa: BLE001 - a failed trial is reported, the others go on
                     failed.append(t.id)
                     print(f"[grid] {t.id} FAILED: {str(e).strip().splitlines()[-1][:300]}", flush=True)

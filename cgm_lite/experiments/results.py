@@ -20,7 +20,7 @@ import numpy as np
 
 from cgm_lite.data.regenerated import ROOT, parse_name
 from cgm_lite.experiments.grid import (RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec, mean_pm_std,
-                                      mean_std, read_result, trials)
+                                      mean_std, read_result, trial_config, trials)
 from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
@@ -97,19 +97,44 @@ def env_averages(spec: GridSpec, column: str, results_root: str | Path = RESULTS
 
 def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_ROOT) -> list[dict]:
     """The trials two grids both finished (same dataset, algo, variant and seed; e.g. ``table3_bf16``
-    against ``table3``, whose recipes differ in precision only): one row per trial, in ``a``'s grid order,
-    {"id", "dataset", "column", "seed", "a", "b", "same_data"}: "a" / "b" the last-point normalised score
-    in each grid, "same_data" whether both trained on the same dataset (fingerprint)."""
+    against ``table3``, whose config overrides differ in the precision only): one row per trial, in
+    ``a``'s grid order, {"id", "dataset", "column", "seed", "a", "b", "settings", "same_data"}: "a" / "b"
+    the last-point normalised score in each grid; "settings" the config fields in which the two trials
+    differ (["train.bf16"]; empty where the grids' recipes agree for that algorithm, e.g. BC and IQL,
+    which train in fp32 in both); "same_data" whether both recorded the same dataset fingerprint.
+    Grids that differ in anything but their name, overrides and size (updates, evaluation, preset,
+    dataset size) are refused: their scores are not a pair."""
+    da, db = a.to_dict(), b.to_dict()
+    diffs = [k for k in da if k not in ("name", "overrides", "datasets", "algos", "variants", "seeds")
+             and da[k] != db.get(k)]
+    if diffs:
+        raise ValueError(f"paired_scores: grids {a.name!r} and {b.name!r} differ in "
+                         + ", ".join(f"{k} ({da[k]!r} / {db.get(k)!r})" for k in diffs)
+                         + "; only their config overrides may differ")
     ra, rb = load_results(a, results_root), load_results(b, results_root)
     rows = []
     for tid, r in ra.items():
         if tid not in rb:
             continue
         t = Trial(**r["trial"])
+        fa, fb = r.get("dataset_fingerprint"), rb[tid].get("dataset_fingerprint")
         rows.append({"id": tid, "dataset": t.dataset, "column": t.column, "seed": t.seed,
                      "a": r["score"]["normalized_mean"], "b": rb[tid]["score"]["normalized_mean"],
-                     "same_data": r.get("dataset_fingerprint") == rb[tid].get("dataset_fingerprint")})
+                     "settings": _differences(trial_config(a, t).to_dict(), trial_config(b, t).to_dict()),
+                     "same_data": fa is not None and fa == fb})
     return rows
+
+
+def _differences(x: dict, y: dict, prefix: str = "") -> list[str]:
+    """The dotted names of the fields in which two nested config dicts differ."""
+    out = []
+    for k in sorted(set(x) | set(y)):
+        vx, vy = x.get(k), y.get(k)
+        if isinstance(vx, dict) and isinstance(vy, dict):
+            out += _differences(vx, vy, f"{prefix}{k}.")
+        elif vx != vy:
+            out.append(f"{prefix}{k}")
+    return out
 
 
 def best_per_row(scores: dict[str, float | None]) -> set[str]:
