@@ -3,8 +3,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from cgm_lite.experiments.grid import (CACHE_ROOT, PARKED_ROOT, RESULTS_ROOT, aggregate, load_spec, park, parse_only,
-                                      run_grid, select)
+from cgm_lite.experiments.grid import (CACHE_ROOT, PARKED_ROOT, RESULTS_ROOT, aggregate, load_spec, park,
+                                      parse_only, run_grid, select)
 
 
 def add_arguments(command: str, parser) -> None:

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from cgm_lite.data.regenerated import ROOT, parse_name
-from cgm_lite.experiments.grid import (RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec, mean_pm_std,
-                                      mean_std, read_result, trial_config, trials)
+from cgm_lite.experiments.grid import (GROWABLE, RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec,
+                                      mean_pm_std, mean_std, read_result, trial_config, trials)
 from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
@@ -105,8 +105,7 @@ def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_R
     Grids that differ in anything but their name, overrides and size (updates, evaluation, preset,
     dataset size) are refused: their scores are not a pair."""
     da, db = a.to_dict(), b.to_dict()
-    diffs = [k for k in da if k not in ("name", "overrides", "datasets", "algos", "variants", "seeds")
-             and da[k] != db.get(k)]
+    diffs = [k for k in da if k not in ("name", "overrides", *GROWABLE) and da[k] != db.get(k)]
     if diffs:
         raise ValueError(f"paired_scores: grids {a.name!r} and {b.name!r} differ in "
                          + ", ".join(f"{k} ({da[k]!r} / {db.get(k)!r})" for k in diffs)
