@@ -182,10 +182,21 @@ def test_aggregate_gives_mean_and_std_over_seeds(tmp_path):
     assert (tmp_path / "t" / "table.csv").read_text().splitlines()[1] == "hopper-medium-replay,cgm,3,3,20.0,8.16"
 
 
+def test_aggregate_leaves_the_std_of_a_single_seed_empty(tmp_path):
+    s = spec(algos=["cgm"], seeds=[0, 1])
+    (tmp_path / "t").mkdir()
+    (tmp_path / "t" / "hopper-medium-replay__cgm__seed0.json").write_text(
+        json.dumps({"format": G.RESULT_FORMAT, "score": {"normalized_mean": 12.5}}))
+    text, rows = G.aggregate(s, tmp_path)
+    assert rows[0]["std"] is None and "| 12.5 (1/2) |" in text
+    assert (tmp_path / "t" / "table.csv").read_text().splitlines()[1] == "hopper-medium-replay,cgm,1,2,12.5,"
+
+
 def test_mean_pm_std_shows_the_spread_only_over_several_seeds():
     assert G.mean_pm_std([10.0, 20.0, 30.0]) == "20.0 ± 8.2"      # population std sqrt(200/3)
     assert G.mean_pm_std([0.5, 1.0], "{:.2f}") == "0.75 ± 0.25"
     assert G.mean_pm_std([46.71]) == "46.7"                         # one seed: no "± 0.0"
+    assert G.mean_std([46.71]) == (46.71, None) and G.mean_std([]) == (None, None)
     with pytest.raises(ValueError, match="at least one value"):
         G.mean_pm_std([])
 
@@ -249,6 +260,22 @@ def test_park_and_unpark_skip_checkpoints_of_other_settings_or_unreadable(tmp_pa
                cache / "t" / t0.id / "checkpoint.pt")             # now the right settings
     assert G.park(fp32, tmp_path / "results", cache, parked)["parked"] == {t0.id: 40}
     assert G.unpark(bf16, [t0], tmp_path / "fresh", parked) == {}  # a grid with other settings takes nothing
+
+
+def test_unpark_keeps_an_unusable_cache_checkpoint_aside(tmp_path, capsys):
+    import torch
+    fp32, bf16 = spec(seeds=[0], overrides={"train": {"bf16": False}}), spec(seeds=[0])
+    (t0,) = G.trials(fp32)
+    cache, parked = tmp_path / "cache", tmp_path / "parked"
+    fake_checkpoint(parked / "t" / t0.id, 40, b"P")
+    (cache / "t" / t0.id).mkdir(parents=True)
+    torch.save({"step": 90, "extra": {"run_config": G.trial_config(bf16, t0).to_dict()}},
+               cache / "t" / t0.id / "checkpoint.pt")             # 90 steps of a bf16 run: not resumable here
+    assert G.unpark(fp32, [t0], cache, parked) == {t0.id: 40}
+    (aside,) = [d for d in (cache / "t").iterdir() if d.name.startswith(f"{t0.id}.replaced-")]
+    assert torch.load(aside / "checkpoint.pt", weights_only=True)["step"] == 90   # kept, not overwritten
+    assert (cache / "t" / t0.id / "advantage_stage.pt").read_bytes() == b"P"
+    assert f"kept as {aside}" in capsys.readouterr().out
 
 
 def test_grid_park_command_says_what_it_parked(tmp_path):

@@ -234,7 +234,7 @@ def read_result(path: Path) -> dict | None:
             raise ValueError(f"format {r.get('format')!r}")
         return r
     except (ValueError, AttributeError) as e:
-        print(f"[grid] {path.name} is not a readable result ({e}): the trial runs again", flush=True)
+        print(f"[grid] {path.name} is not a readable result ({e}): taken as missing", flush=True)
         return None
 
 
@@ -312,14 +312,20 @@ def park(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: st
 def unpark(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROOT,
            parked_root: str | Path = PARKED_ROOT) -> dict[str, int]:
     """Before a grid runs ``todo``: copy each parked trial whose usable checkpoint is further on than the
-    cache's (or the cache has none) into the cache. Returns {id: step} of the trials taken from there."""
+    cache's (or the cache has none) into the cache. A cache folder holding a checkpoint that is not usable
+    (other settings, unreadable) is renamed ``<id>.replaced-<time>``, not overwritten. Returns {id: step}
+    of the trials taken from there."""
     cache_dir, parked_dir = Path(cache_root) / spec.name, Path(parked_root) / spec.name
     taken = {}
     for t in todo:
         if not (parked_dir / t.id).exists():
             continue
-        step = _usable_step(parked_dir / t.id, spec, t)
-        if step > _usable_step(cache_dir / t.id, spec, t):
+        step, cached = _usable_step(parked_dir / t.id, spec, t), _usable_step(cache_dir / t.id, spec, t)
+        if step > cached:
+            if cached < 0 and (cache_dir / t.id / "checkpoint.pt").exists():
+                aside = cache_dir / f"{t.id}.replaced-{time.strftime('%Y%m%d-%H%M%S')}"
+                (cache_dir / t.id).rename(aside)
+                print(f"[grid] {t.id}: the cache's checkpoint is not usable; kept as {aside}", flush=True)
             _copy_folder(parked_dir / t.id, cache_dir / t.id)
             taken[t.id] = step
     return taken
@@ -533,10 +539,11 @@ def cell_scores(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> dict
 
 
 def mean_std(xs: list[float]) -> tuple[float | None, float | None]:
-    """Mean and population std over seeds (std 0 for one seed; None, None for none)."""
+    """Mean and population std over seeds (std None for one seed: no spread measured; None, None for
+    none)."""
     if not xs:
         return None, None
-    return statistics.fmean(xs), statistics.pstdev(xs) if len(xs) > 1 else 0.0
+    return statistics.fmean(xs), statistics.pstdev(xs) if len(xs) > 1 else None
 
 
 def mean_pm_std(xs: list[float], fmt: str = "{:.1f}") -> str:
