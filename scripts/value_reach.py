@@ -16,7 +16,8 @@ For each expectile, discount and length of the value stage (the lesson preset's 
 the relabelling, on a maze dataset: V(s) averaged over the transitions in each cell by its BFS distance to
 the test goal, and the mean advantage label (Eq. 6, ACT's normalisation) of moves towards the goal and away
 from it, over the maze, in the test's start cell and in the far cells (the start's BFS distance and the 5
-before it); a move is "towards" when the action points within ~45 degrees of the planner's next waypoint.
+before it); a move is "towards" when the action (PointMaze) or the step's displacement (AntMaze) points
+within ~45 degrees of the planner's next waypoint.
 Writes ``--out`` (default data/results/value_reach.json) after every fit; rerunning a command resumes it
 (settings already in ``--out`` are skipped), and more settings add to the file.
 """
@@ -41,12 +42,16 @@ from cgm_lite.utils import write_result  # noqa: E402
 
 
 def move_kinds(ds, env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(cos of each action with the direction to the planner's next waypoint, BFS distance of each
-    position's cell to the goal, whether the position is in the start cell)."""
+    """(cos of each move with the direction to the planner's next waypoint, BFS distance of each
+    position's cell to the goal, whether the position is in the start cell). A move is the action on
+    PointMaze (a force on the point) and the step's displacement on AntMaze (its actions are joint
+    torques, with no direction on the floor)."""
     maze = env.unwrapped.maze
-    cells = mazes.cells_of(maze, ds.observations[:, :2])
+    xy = ds.observations[:, :2]
+    cells = mazes.cells_of(maze, xy)
     dist = mazes.bfs_distances(maze.maze_map, env.goal_cell)
-    cos = mazes.waypoint_cosine(maze, ds.observations[:, :2], ds.actions, env.goal_cell, env.goal_xy)
+    move = ds.actions if ds.actions.shape[1] == 2 else ds.next_observations[:, :2] - xy
+    cos = mazes.waypoint_cosine(maze, xy, move, env.goal_cell, env.goal_xy)
     return cos, dist[cells[:, 0], cells[:, 1]], (cells == env.start_cell).all(axis=1)
 
 
