@@ -16,7 +16,7 @@ For each expectile, discount and length of the value stage (the lesson preset's 
 the relabelling, on a maze dataset: V(s) averaged over the transitions in each cell by its BFS distance to
 the test goal, and the mean advantage label (Eq. 6, ACT's normalisation) of moves towards the goal and away
 from it, over the maze, in the test's start cell and in the far cells (the start's BFS distance and the 5
-before it); a move is "towards" when the action (PointMaze) or the step's displacement (AntMaze) points
+before it), and per BFS distance; a move is "towards" when the action (PointMaze) or the step's displacement (AntMaze) points
 within ~45 degrees of the planner's next waypoint.
 Writes ``--out`` (default data/results/value_reach.json) after every fit; rerunning a command resumes it
 (settings already in ``--out`` are skipped), and more settings add to the file.
@@ -107,8 +107,15 @@ def main(argv=None) -> int:
                 for kind, m in (("towards", cos > 0.7), ("away", cos < -0.7)):
                     sel = mask & m
                     moves[f"{where}_{kind}"] = {"mean_ae": float(ae.advantages[sel].mean()), "n": int(sel.sum())}
+            by_cell = {}  # the same towards / away means in the cells at each BFS distance from the goal
+            for d in np.unique(dist[np.isfinite(dist)]):
+                at = dist == d
+                kinds = {kind: at & m for kind, m in (("towards", cos > 0.7), ("away", cos < -0.7))}
+                by_cell[int(d)] = {**{k: float(ae.advantages[m].mean()) if m.any() else None for k, m in kinds.items()},
+                                   **{f"n_{k}": int(m.sum()) for k, m in kinds.items()}}
             runs.append({"sigma": sigma, "gamma": gamma, "lam": lam, "value_steps": steps,
                          "fit_cpu_seconds": round(cpu, 1), "mean_v_by_bfs_distance": by_dist, "moves": moves,
+                         "moves_by_bfs_distance": by_cell,
                          "command": "python " + " ".join(sys.argv)})  # the file's "command" is the last call's
             print(sigma, gamma, lam, steps, moves, flush=True)
         # written after every fit: an interrupted run keeps what it finished, and the same command resumes
