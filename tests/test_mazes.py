@@ -157,6 +157,19 @@ def test_cells_of_inverts_the_cell_centres():
     np.testing.assert_array_equal(mazes.cells_of(maze, pts), [maze.cell_xy_to_rowcol(p) for p in pts])
 
 
+def test_distances_to_goal_by_hand():
+    """Positions on the U-maze (cells 1 m, centred on the origin): the BFS distance of their cells to the
+    goal (3, 1), inf in a wall and outside the map."""
+    class Maze:  # what distances_to_goal reads of a gymnasium-robotics maze
+        maze_map, maze_size_scaling, x_map_center, y_map_center = UMAZE, 1.0, 2.5, 2.5
+    xy = np.array([[-1.0, 1.0],    # cell (1, 1): the start, 6 cells round the U
+                   [1.2, 0.1],     # (2, 3): the bend, 3
+                   [-0.9, -1.2],   # (3, 1): the goal
+                   [0.0, 0.0],     # (2, 2): a wall
+                   [9.0, 9.0]])    # outside the map
+    np.testing.assert_array_equal(mazes.distances_to_goal(Maze, xy, (3, 1)), [6, 3, 0, np.inf, np.inf])
+
+
 def test_start_to_goal_episodes_by_hand():
     from cgm_lite.data.dataset import OfflineDataset
     start, goal = (1, 1), UMazeGeometry.cell_rowcol_to_xy((3, 1))

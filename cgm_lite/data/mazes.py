@@ -216,6 +216,18 @@ def cells_of(maze, xy: np.ndarray) -> np.ndarray:
     return np.stack([rows, cols], axis=1)
 
 
+def distances_to_goal(maze, xy: np.ndarray, goal_cell) -> np.ndarray:
+    """The BFS distance (cells, :func:`bfs_distances`) to ``goal_cell`` of the cell of every position in
+    ``xy`` (N, 2): how far along the maze a path got, e.g. ``d[-1]`` where an episode ended and ``d.min()``
+    the closest it came. inf for a position in a wall (the ant's torso can lean over one)."""
+    dist = bfs_distances(maze.maze_map, tuple(goal_cell))
+    cells = cells_of(maze, xy)
+    inside = (cells >= 0).all(axis=1) & (cells < dist.shape).all(axis=1)
+    out = np.full(len(cells), np.inf)
+    out[inside] = dist[cells[inside, 0], cells[inside, 1]]
+    return out
+
+
 def start_to_goal_episodes(dataset, maze, start_cell, goal_xy, radius: float = GOAL_RADIUS) -> list[int]:
     """The episodes of ``dataset`` that pass through ``start_cell`` and *later* come within ``radius`` of
     ``goal_xy``: stored paths that already do the test (the observation's first two numbers are x, y).
