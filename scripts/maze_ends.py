@@ -10,7 +10,7 @@ For every finished trial of the spec (on the chosen datasets) whose final checkp
 products otherwise and walks other paths), and for each episode the BFS distance (cells,
 ``mazes.distances_to_goal``) to the goal of the cell where it ended and of the closest cell it reached.
 ``same_as_grid`` says whether the successes add up to the result's last point. Writes ``--out`` after every
-trial; rerunning resumes (trials already there are skipped).
+trial; rerunning resumes (a trial already there for the same result, its last point, is skipped).
 """
 from __future__ import annotations
 
@@ -28,20 +28,20 @@ from cgm_lite.data import mazes  # noqa: E402
 from cgm_lite.experiments.grid import CACHE_ROOT, RESULTS_ROOT, load_spec, read_result, trials  # noqa: E402
 from cgm_lite.experiments.pipeline import load_agent  # noqa: E402
 from cgm_lite.experiments.rollout import evaluate, make_env  # noqa: E402
-from cgm_lite.experiments.train import load_checkpoint  # noqa: E402
 from cgm_lite.utils import write_result  # noqa: E402
 
 
-def ends(checkpoint: Path, episodes: int, seed: int) -> dict:
-    """Success, the BFS distance of the cell where each test episode ended and of the closest one it reached."""
-    agent = load_agent(checkpoint)
+def ends(agent, episodes: int, seed: int) -> dict:
+    """Success, the BFS distance of the cell where each test episode ended and of the closest one it reached
+    (None: over a wall, which the ant's torso can lean across)."""
     env = make_env(agent.env_id)
     maze = env.unwrapped.maze
     res = evaluate(agent, episodes=episodes, seed=seed, record_states=True)
     d = [mazes.distances_to_goal(maze, q[:, :2], env.goal_cell) for q in res.qpos]
-    start = mazes.distances_to_goal(maze, np.asarray([maze.cell_rowcol_to_xy(np.array(env.start_cell))]), env.goal_cell)
-    return {"start_distance": int(start[0]), "success": [bool(s) for s in res.success],
-            "end_distance": [float(x[-1]) for x in d], "closest_distance": [float(x.min()) for x in d],
+    cells = lambda xs: [float(x) if np.isfinite(x) else None for x in xs]  # noqa: E731 (JSON has no inf)
+    start = mazes.bfs_distances(maze.maze_map, tuple(env.goal_cell))[tuple(env.start_cell)]
+    return {"start_distance": int(start), "success": [bool(s) for s in res.success],
+            "end_distance": cells(x[-1] for x in d), "closest_distance": cells(x.min() for x in d),
             "steps": [len(q) - 1 for q in res.qpos]}
 
 
@@ -62,19 +62,22 @@ def main(argv=None) -> int:
         raise SystemExit(f"{args.out} holds trials of {old.get('spec')}, not of {spec.name}: pass another --out")
     runs = dict(old.get("trials", {}))
     for t in trials(spec):
-        if (args.datasets and t.dataset not in args.datasets) or t.id in runs:
+        if args.datasets and t.dataset not in args.datasets:
             continue
         result = read_result(args.results / spec.name / f"{t.id}.json")
         ck = args.cache / spec.name / t.id / "checkpoint.pt"
         if result is None or not ck.exists():
             continue  # not finished, or trained on another machine: nothing to run
-        if load_checkpoint(ck)["step"] != result["updates"]:
+        if runs.get(t.id, {}).get("result_last_point") == result["curve"][-1]:
+            continue  # done for this very result (a trial run again has other times: a new entry)
+        cpu = time.process_time()
+        agent = load_agent(ck)
+        if agent.info["steps"] != result["updates"]:
             print(f"{t.id}: the cached checkpoint is not the one of its result, skipped", flush=True)
             continue
-        cpu = time.process_time()
-        run = ends(ck, spec.eval_episodes, result["eval_seed"])
+        run = ends(agent, spec.eval_episodes, result["eval_seed"])
         runs[t.id] = run | {"same_as_grid": bool(np.isclose(np.mean(run["success"]), result["curve"][-1]["success_rate"])),
-                            "cpu_seconds": round(time.process_time() - cpu, 1)}
+                            "result_last_point": result["curve"][-1], "cpu_seconds": round(time.process_time() - cpu, 1)}
         write_result(args.out, {"what": "where the test episodes of finished maze trials ended: BFS distance (cells) "
                                         "to the goal of the last and of the closest cell reached "
                                         "(scripts/maze_ends.py)",

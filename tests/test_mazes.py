@@ -163,11 +163,16 @@ def test_distances_to_goal_by_hand():
     class Maze:  # what distances_to_goal reads of a gymnasium-robotics maze
         maze_map, maze_size_scaling, x_map_center, y_map_center = UMAZE, 1.0, 2.5, 2.5
     xy = np.array([[-1.0, 1.0],    # cell (1, 1): the start, 6 cells round the U
-                   [1.2, 0.1],     # (2, 3): the bend, 3
+                   [1.2, 0.1],     # (2, 3): between the two bends, 3
                    [-0.9, -1.2],   # (3, 1): the goal
                    [0.0, 0.0],     # (2, 2): a wall
                    [9.0, 9.0]])    # outside the map
     np.testing.assert_array_equal(mazes.distances_to_goal(Maze, xy, (3, 1)), [6, 3, 0, np.inf, np.inf])
+
+    class Cut(Maze):  # an open cell (1, 1) that no path joins to the goal (1, 3)
+        maze_map, x_map_center, y_map_center = [[1, 1, 1, 1, 1], [1, 0, 1, 0, 1], [1, 1, 1, 1, 1]], 2.5, 1.5
+    np.testing.assert_array_equal(mazes.distances_to_goal(Cut, np.array([[-1.0, 0.0], [1.0, 0.0]]), (1, 3)),
+                                  [np.inf, 0])
 
 
 def test_start_to_goal_episodes_by_hand():
