@@ -33,6 +33,16 @@ def test_the_page_has_the_explorers_of_the_dataset(dash):
     assert dash.lam._image.value != before  # the live figure redrew
 
 
+def test_the_rollout_panel_offers_an_agent_of_the_chosen_dataset(dash):
+    from cgm_lite.view.dashboard import agent_for
+    labels = ["antmaze-umaze-diverse / cgm", "hopper-medium-replay / act", "hopper-medium-replay / cgm",
+              "pointmaze-umaze / dt"]
+    assert agent_for("hopper-medium-replay", labels) == "hopper-medium-replay / cgm"  # CGM first
+    assert agent_for("pointmaze-umaze", labels) == "pointmaze-umaze / dt"  # else the dataset's first
+    assert agent_for("walker2d-medium", labels) is None  # none shipped: the choice stays
+    assert dash.agent_choice.value == "hopper-medium-replay / cgm"  # the page's own, after its first load
+
+
 def test_one_action_at_a_time_and_a_mismatched_agent_is_refused(dash):
     import threading
     gate = threading.Event()

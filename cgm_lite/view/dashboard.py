@@ -45,6 +45,13 @@ def shipped_checkpoints(root: Path = CHECKPOINTS) -> dict[str, Path]:
     return {f"{p.parent.parent.name} / {p.parent.name}": p for p in sorted(Path(root).glob("*/*/checkpoint.pt"))}
 
 
+def agent_for(dataset: str, labels) -> str | None:
+    """The agent the rollout panel offers first for ``dataset``: its CGM checkpoint, else its first one, else
+    None (no checkpoint of that dataset is shipped: the choice stays as it was)."""
+    mine = [label for label in labels if label.startswith(f"{dataset} / ")]
+    return f"{dataset} / cgm" if f"{dataset} / cgm" in mine else (mine[0] if mine else None)
+
+
 class Dashboard:
     """One page: a dataset chooser with its card, the three explorers in tabs, and a rollout panel."""
 
@@ -141,6 +148,9 @@ class Dashboard:
         self.card.value = (f"<b>{name}</b> ({ds.env_id}): {len(ds):,} transitions, {len(ds.episode_slices()):,} episodes, "
                            f"mean episode return {float(np.mean(ds.episode_returns())):.1f}; V, GAE and c(s) with "
                            "the lesson preset")
+        pick = agent_for(name, self.checkpoints)
+        if pick is not None and not str(self.agent_choice.value).startswith(f"{name} / "):
+            self.agent_choice.value = pick  # an agent of the chosen dataset, not the first in the list
         self.step(5, 5, f"{name}: ready")
 
     # -- the rollout panel
