@@ -48,11 +48,10 @@ def move_kinds(ds, env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     torques, with no direction on the floor)."""
     maze = env.unwrapped.maze
     xy = ds.observations[:, :2]
-    cells = mazes.cells_of(maze, xy)
-    dist = mazes.bfs_distances(maze.maze_map, env.goal_cell)
     move = ds.actions if ds.actions.shape[1] == 2 else ds.next_observations[:, :2] - xy
     cos = mazes.waypoint_cosine(maze, xy, move, env.goal_cell, env.goal_xy)
-    return cos, dist[cells[:, 0], cells[:, 1]], (cells == env.start_cell).all(axis=1)
+    in_start = (mazes.cells_of(maze, xy) == env.start_cell).all(axis=1)
+    return cos, mazes.distances_to_goal(maze, xy, env.goal_cell), in_start
 
 
 def previous_runs(out: Path, dataset: str, fingerprint: str) -> list[dict]:
