@@ -83,7 +83,7 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
         rows.append({"asked": name, "constant": isinstance(pred, ConstantAdvantage),
                      "median_ask": round(median_ask, 3), "ask_label_quantile": round(float((labels <= median_ask).mean()), 3),
                      "normalized_mean": round(s["normalized_mean"], 2), "normalized_std": round(s["normalized_std"], 2),
-                     "length_mean": s["length_mean"]})
+                     "length_mean": s["length_mean"]} | ({"success_rate": s["success_rate"]} if "success_rate" in s else {}))
         print(f"{run_dir.name}: ask {name:15s} (median {median_ask:7.3f}, label quantile {rows[-1]['ask_label_quantile']:.2f}) "
               f"-> normalised {s['normalized_mean']:6.1f} +- {s['normalized_std']:5.1f}, length {s['length_mean']:.0f}",
               flush=True)
