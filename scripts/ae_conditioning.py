@@ -1,18 +1,22 @@
 """Does a trained CGM listen to its advantage token? Evaluate finished CGM runs with the advantage asked at
-test time replaced: c(s) itself (Eq. 7, the run's own evaluation), and constants at quantiles of the AE
-labels the network was trained on (Eq. 6), and c(s) refitted with other expectiles sigma2 (Eq. 7; the run
-used ACT's 0.98: near the labels' in-sample maximum at each state). If the score rises with the asked advantage, the network uses
-the conditioning the way the paper means it; if it stays flat, the AE tokens carry little it can act on.
+test time replaced: c(s) itself (Eq. 7, the run's own evaluation), constants at quantiles of the AE labels
+the network was trained on (Eq. 6), and c(s) refitted with other expectiles sigma2 (Eq. 7; the runs use
+ACT's 0.98, near the labels' in-sample maximum at each state). If the score rises with the asked advantage,
+the network uses the conditioning the way the paper means it; if it stays flat, the AE tokens carry little
+it can act on.
 
-    python scripts/ae_conditioning.py RUN_DIR [RUN_DIR ...] [--episodes 10] [--sigma2 0.5 0.7 0.9]
+    python scripts/ae_conditioning.py RUN_DIR [RUN_DIR ...] [--episodes 10] [--eval-seed 100]
+                                      [--sigma2 0.5 0.7 0.9]
 
 RUN_DIR: a CGM trial folder holding checkpoint.pt and advantage_stage.pt (a grid trial's cache folder,
-e.g. cache/grid/table3/hopper-medium__cgm__seed0). Episodes use the grid's reset seeds (100, 101, ...), so
-the c(s) row repeats the trial's last evaluation (checked: `same_as_trial`). The asked advantages are in
-the labels' own units (ACT's normalisation: nonzero advantages divided by their std, times 2). A refit
-repeats the run's advantage stage with the library (fit_value, relabel, fit_predictor; same settings and
-seed: `labels_reproduced` checks it gives the stored labels) and changes only sigma2. Results are
-added to data/results/ae_conditioning.json per run (a run already there is skipped) and drawn in its .png.
+e.g. cache/grid/table3/hopper-medium__cgm__seed0). By default episodes use the grid's reset seeds (100, 101,
+...), so the c(s) row repeats the trial's last evaluation (checked: `same_as_trial`); `--eval-seed 200`
+plays fresh ones. The asked advantages are in the labels' own units (ACT's normalisation: nonzero
+advantages divided by their std, times 2); each row also gives its median ask over the data's states as a
+quantile of the labels, and the success rate on a maze. A refit repeats the run's advantage stage with the
+library (fit_value, relabel, fit_predictor; same settings and seed: `labels_reproduced` checks it gives the
+stored labels) and changes only sigma2. Results are added to data/results/ae_conditioning.json per run and
+seed set (one already there is skipped) and drawn in its .png.
 """
 from __future__ import annotations
 
