@@ -33,6 +33,7 @@ from cgm_lite.advantage.value import fit_value
 from cgm_lite.config import RunConfig
 from cgm_lite.data import load_dataset
 from cgm_lite.data.normalizer import ObsNormalizer
+from cgm_lite.experiments import grid
 from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, EVAL_SEED, load_agent
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.experiments.train import load_checkpoint
@@ -91,10 +92,10 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
         print(f"{run_dir.name}: ask {name:15s} (median {median_ask:7.3f}, label quantile {rows[-1]['ask_label_quantile']:.2f}) "
               f"-> normalised {s['normalized_mean']:6.1f} +- {s['normalized_std']:5.1f}, length {s['length_mean']:.0f}",
               flush=True)
-    trial = ROOT / "data" / "results" / run_dir.parent.name / f"{run_dir.name}.json"
+    trial = grid.read_result(grid.RESULTS_ROOT / run_dir.parent.name / f"{run_dir.name}.json")
     same = None
-    if trial.exists() and eval_seed == EVAL_SEED:  # the grid's own last point, from the same checkpoint and reset seeds
-        last = json.loads(trial.read_text())["score"]
+    if trial is not None and eval_seed == EVAL_SEED:  # the grid's own last point: same checkpoint and reset seeds
+        last = trial["score"]
         same = bool(last["step"] == agent.info["steps"] and abs(last["normalized_mean"] - rows[0]["normalized_mean"]) < 0.01)
     return {"run": run_dir.name, "grid": run_dir.parent.name, "dataset": agent.info["dataset"],
             "updates": agent.info["steps"], "episodes": episodes, "eval_seed": eval_seed, "same_as_trial": same,
