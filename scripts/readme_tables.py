@@ -52,10 +52,14 @@ def maze_dataset_table() -> str:
 
 
 def policy_table() -> str:
+    """The locomotion behaviour policies' levels from data/policies/<env>/levels.json. The goal-reaching ant
+    (data/policies/ant-goal) has no levels: README describes it in its own section."""
     rows = ["| env | level | snapshot (SAC env steps) | return (10 stochastic episodes) | normalised | aim |",
             "|---|---|---|---|---|---|"]
     for folder in sorted((ROOT / "data" / "policies").iterdir()):
         lv = folder / "levels.json"
+        if folder.name == "ant-goal":
+            continue
         if not lv.exists():
             rows.append(f"| {folder.name} | — | training in progress (no level chosen yet) | | | |")
             continue

@@ -1,0 +1,31 @@
+"""README's tables are the ones scripts/readme_tables.py makes from the committed cards and results stores:
+a trial, a card or a checkpoint committed without refreshing README fails here, and so does a number edited
+by hand in one of those tables."""
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TABLES = ("dataset_table", "maze_dataset_table", "policy_table", "checkpoint_table", "experiment_tables",
+          "maze_tables")
+
+
+def load_script():
+    spec = importlib.util.spec_from_file_location("readme_tables", ROOT / "scripts" / "readme_tables.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("name", TABLES)
+def test_readme_holds_the_table_the_store_gives(name):
+    readme = (ROOT / "README.md").read_text()
+    blocks = [b.strip() for b in getattr(load_script(), name)().split("\n\n") if b.strip()]
+    assert blocks
+    for block in blocks:
+        missing = [line for line in block.splitlines() if line not in readme]
+        assert block in readme, (
+            f"README.md lacks the {name}() block that starts {block.splitlines()[0][:70]!r} "
+            f"(lines not in README: {missing[:3]}); print it with `python scripts/readme_tables.py` and paste it")
+
