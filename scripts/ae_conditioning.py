@@ -16,7 +16,8 @@ advantages divided by their std, times 2); each row also gives its median ask ov
 quantile of the labels, and the success rate on a maze. A refit repeats the run's advantage stage with the
 library (fit_value, relabel, fit_predictor; same settings and seed: `labels_reproduced` checks it gives the
 stored labels) and changes only sigma2. Results are added to data/results/ae_conditioning.json per run and
-seed set (one already there is skipped) and drawn in its .png.
+seed set (one already there is skipped), with the sigma2 named in advance for the fair comparison
+(NAMED_IN_ADVANCE below), and drawn in its .png; `cgm_lite.experiments.results.probe_markdown` tabulates them.
 """
 from __future__ import annotations
 
@@ -41,6 +42,12 @@ from cgm_lite.utils import write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 QUANTILES = (0.02, 0.25, 0.5, 0.75, 0.98, 1.0)
+# The lower sigma2 named in advance (session 12, after the first four probes: the best refit on
+# hopper-medium-replay and pointmaze-medium) as the one to compare with the trial's own c(s) on every trial
+# probed later; only those count in the comparison (cgm_lite.experiments.results.probe_markdown).
+NAMED_IN_ADVANCE = {"sigma2": 0.7, "named_after": [
+    "table3/hopper-medium__cgm__seed0", "table3/hopper-medium-replay__cgm__seed0",
+    "mazes/pointmaze-medium__cgm__seed0", "mazes/pointmaze-umaze__cgm__seed0"]}
 
 
 class ConstantAdvantage:
@@ -112,8 +119,12 @@ def plot(runs: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     names = list(dict.fromkeys((r["grid"], r["run"]) for r in runs))
-    fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 3.8), squeeze=False)
-    for ax, key in zip(axes[0], names):
+    cols = min(4, len(names))
+    rows = -(-len(names) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 3.6 * rows), squeeze=False)
+    for ax in axes.flat[len(names):]:
+        ax.axis("off")
+    for ax, key in zip(axes.flat, names):
         for r in [r for r in runs if (r["grid"], r["run"]) == key]:
             const = [x for x in r["results"] if x["constant"]]
             line, = ax.plot([x["ask_label_quantile"] for x in const], [x["normalized_mean"] for x in const], "-o",
@@ -124,11 +135,12 @@ def plot(runs: list[dict], path: Path) -> None:
                             color=line.get_color(), mfc="none", ms=9)
                     ax.annotate(x["asked"].replace("c(s) ", "") if x["asked"] != "c(s)" else "c(s), 0.98",
                                 (x["ask_label_quantile"], x["normalized_mean"]), fontsize=6)
-        ax.set(title=f"{key[0]}/{key[1]}", xlabel="median ask, as a quantile of the training labels",
+        ax.set_title(f"{key[0]}/{key[1]}", fontsize=8)
+        ax.set(xlabel="median ask, as a quantile of the training labels",
                ylabel="normalised score", xlim=(0, 1.02))
         ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=80)
 
 
 def main(argv=None) -> int:
@@ -156,7 +168,8 @@ def main(argv=None) -> int:
             continue
         runs.append(probe(d.resolve(), args.episodes, args.sigma2, eval_seed=args.eval_seed))
         write_result(args.out, {"what": "CGM runs evaluated with the asked advantage replaced by constants "
-                                        "and by c(s) refitted with other expectiles", "runs": runs})
+                                        "and by c(s) refitted with other expectiles",
+                                "named_in_advance": NAMED_IN_ADVANCE, "runs": runs})
     plot(runs, args.out.with_suffix(".png"))
     print("wrote", args.out, args.out.with_suffix(".png"))
     return 0

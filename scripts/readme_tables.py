@@ -1,5 +1,5 @@
-"""Print the README's tables (datasets, behaviour policies, shipped checkpoints, the experiments) from the
-committed cards and the results store.
+"""Print the README's tables (datasets, behaviour policies, shipped checkpoints, the experiments, the
+test-time-ask probe, the mazes) from the committed cards and the results store.
 
     python scripts/readme_tables.py
 """
@@ -111,6 +111,13 @@ def experiment_tables() -> str:
     return "\n\n".join(out)
 
 
+def probe_table() -> str:
+    """What CGM is asked at test time: scripts/ae_conditioning.py's store, one row per probed trial."""
+    sys.path.insert(0, str(ROOT))
+    from cgm_lite.experiments import results as R
+    return R.probe_markdown(json.loads(R.PROBE_FILE.read_text()))
+
+
 def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
     """The maze grids' success rates and scores (notebook 09 shows the same tables), and their compute."""
     sys.path.insert(0, str(ROOT))
@@ -125,5 +132,5 @@ def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
 
 
 if __name__ == "__main__":
-    print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), maze_tables(), sep="\n\n")
+    print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), probe_table(), maze_tables(), sep="\n\n")
     sys.exit(0)

@@ -8,7 +8,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLES = ("dataset_table", "maze_dataset_table", "policy_table", "checkpoint_table", "experiment_tables",
-          "maze_tables")
+          "probe_table", "maze_tables")
 
 
 def load_script():

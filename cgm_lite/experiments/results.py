@@ -24,9 +24,10 @@ from cgm_lite.experiments.grid import (GROWABLE, RESULTS_ROOT, GridSpec, Trial, 
 from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
-           "best_per_row", "table3_markdown", "success_markdown", "paired_scores"]
+           "best_per_row", "table3_markdown", "success_markdown", "paired_scores", "probe_markdown"]
 
 PUBLISHED_FILE = ROOT / "data" / "published.json"
+PROBE_FILE = RESULTS_ROOT / "ae_conditioning.json"  # what scripts/ae_conditioning.py writes
 
 CURVE_METRICS = {"normalized_mean": 1.0, "success_rate": 100.0}  # curve_stats' metrics and their scale
 
@@ -192,3 +193,54 @@ def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) ->
     if len(lines) == 2:
         lines.append("| (no trial finished yet) | | | | |")
     return "\n".join(lines) + "\n"
+
+
+def probe_markdown(store: dict) -> str:
+    """The test-time-ask probe (``scripts/ae_conditioning.py``, stored in :data:`PROBE_FILE`) in one row per
+    probed trial and set of reset seeds: the score with the trial's own c(s), with the best constant ask,
+    and with c(s) refitted at each other sigma2 (on a maze also the success rate; the best of the row in
+    bold). Then the fair comparison: the sigma2 the store names in advance (``named_in_advance``) against
+    the trial's own c(s), counted only on the trials it was not named after."""
+    runs = store.get("runs") or []
+    if not runs:
+        raise ValueError("probe_markdown needs a probe store with at least one run (scripts/ae_conditioning.py "
+                         f"writes one to {PROBE_FILE}); got {sorted(store)!r}")
+    named = store.get("named_in_advance") or {}
+    after = set(named.get("named_after", []))
+
+    def refits(r: dict) -> dict[float, dict]:
+        return {float(x["asked"].split("=")[1]): x for x in r["results"] if x["asked"].startswith("c(s) sigma2=")}
+
+    def cell(x: dict, best: float | None) -> str:
+        txt = f"{x['normalized_mean']:.1f}" + (f", {100 * x['success_rate']:.0f} %" if "success_rate" in x else "")
+        return f"**{txt}**" if x["normalized_mean"] == best else txt
+
+    sigma2s = sorted({s2 for r in runs for s2 in refits(r)})
+    lines = ["| trial | reset seeds | c(s) as trained | best constant ask | "
+             + " | ".join(f"c(s) sigma2 {s2:g}" for s2 in sigma2s) + " |", "|---" * (4 + len(sigma2s)) + "|"]
+    for r in runs:
+        own = next(x for x in r["results"] if x["asked"] == "c(s)")
+        const = max((x for x in r["results"] if x["constant"]), key=lambda x: x["normalized_mean"])
+        ref = refits(r)
+        scores = [x["normalized_mean"] for x in [own, const, *ref.values()]]
+        best = max(scores) if max(scores) > min(scores) else None  # a row of ties has no best
+        key = f"{r['grid']}/{r['run']}"
+        lines.append(f"| {key}{' (named after it)' if key in after else ''} | {r['eval_seed']}+ | {cell(own, best)} | "
+                     f"{cell(const, best)} ({const['asked'].removeprefix('label ')}) | "
+                     + " | ".join(cell(ref[s2], best) if s2 in ref else "—" for s2 in sigma2s) + " |")
+    if "sigma2" in named:
+        s2 = float(named["sigma2"])
+        test = [r for r in runs if f"{r['grid']}/{r['run']}" not in after and s2 in refits(r)]
+        if test:
+            lines.append(f"\nsigma2 = {s2:g} (named in advance after {len(after)} trial{'s' * (len(after) != 1)}) against each trial's own "
+                         "c(s), on the probes of the trials it was not named after, per grid:")
+        for g in dict.fromkeys(r["grid"] for r in test):  # a grid's scores share a scale; grids do not
+            rs = [r for r in test if r["grid"] == g]
+            d = [refits(r)[s2]["normalized_mean"] - next(x for x in r["results"] if x["asked"] == "c(s)")["normalized_mean"]
+                 for r in rs]
+            n, k = len(rs), len({r["run"] for r in rs})
+            lines.append(f"- {g}: {n} probe{'s' * (n != 1)} of {k} trial{'s' * (k != 1)}, higher on "
+                         f"{sum(x > 0 for x in d)}, lower on {sum(x < 0 for x in d)}, level on {sum(x == 0 for x in d)}; "
+                         f"{np.mean(d):+.1f} points on average (from {min(d):+.1f} to {max(d):+.1f})")
+    return "\n".join(lines) + "\n"
+
