@@ -42,10 +42,11 @@ from cgm_lite.utils import write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 QUANTILES = (0.02, 0.25, 0.5, 0.75, 0.98, 1.0)
-# The lower sigma2 named in advance (session 12, after the first four probes: the best refit on
-# hopper-medium-replay and pointmaze-medium) as the one to compare with the trial's own c(s) on every trial
-# probed later; only those count in the comparison (cgm_lite.experiments.results.probe_markdown).
-NAMED_IN_ADVANCE = {"sigma2": 0.7, "named_after": [
+# The lower sigma2 named in advance (after the first four probes: the best refit on hopper-medium-replay and
+# pointmaze-medium) as the one to compare with the trial's own c(s) on every trial probed later; only those
+# count in the comparison (cgm_lite.experiments.results.probe_markdown). It is a record of a choice made
+# before the later probes ran: the store refuses a different one (main), so it cannot be changed after the fact.
+NAMED_IN_ADVANCE = {"sigma2": 0.7, "when": "issue #13, closing note of session 12, 2026-12-15", "named_after": [
     "table3/hopper-medium__cgm__seed0", "table3/hopper-medium-replay__cgm__seed0",
     "mazes/pointmaze-medium__cgm__seed0", "mazes/pointmaze-umaze__cgm__seed0"]}
 
@@ -60,10 +61,15 @@ class ConstantAdvantage:
         return np.full(len(observations), self.value, np.float32)
 
 
+def trained_config(run_dir: Path) -> RunConfig:
+    """The settings the trial was trained with, as its checkpoint records them."""
+    return RunConfig.from_dict(load_checkpoint(run_dir / "checkpoint.pt")["extra"]["run_config"])
+
+
 def refitted_predictors(run_dir: Path, ds, labels: np.ndarray, sigma2s) -> tuple[dict, bool]:
     """c(s) refitted with each sigma2 on the run's own advantage stage; and whether that stage, recomputed,
     gave the stored labels again."""
-    cfg = RunConfig.from_dict(load_checkpoint(run_dir / "checkpoint.pt")["extra"]["run_config"])
+    cfg = trained_config(run_dir)
     seed = torch.load(run_dir / ADVANTAGE_FILE, map_location="cpu", weights_only=True)["key"]["seed"]
     normalizer = ObsNormalizer.from_dataset(ds)  # what train_agent gives V, c(s) and the policy
     ae = relabel(ds, fit_value(ds, cfg.value, seed, normalizer, progress=False).model, cfg.gae)
@@ -104,8 +110,9 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
     if trial is not None and eval_seed == EVAL_SEED:  # the grid's own last point: same checkpoint and reset seeds
         last = trial["score"]
         same = bool(last["step"] == agent.info["steps"] and abs(last["normalized_mean"] - rows[0]["normalized_mean"]) < 0.01)
+    trained = trained_config(run_dir).predictor.sigma2
     return {"run": run_dir.name, "grid": run_dir.parent.name, "dataset": agent.info["dataset"],
-            "updates": agent.info["steps"], "episodes": episodes, "eval_seed": eval_seed, "same_as_trial": same,
+            "updates": agent.info["steps"], "sigma2_as_trained": trained, "episodes": episodes, "eval_seed": eval_seed, "same_as_trial": same,
             "labels_reproduced": reproduced, "command": "python scripts/ae_conditioning.py "
             f"{run_dir.relative_to(ROOT) if run_dir.is_relative_to(ROOT) else run_dir} --episodes {episodes} "
             f"--eval-seed {eval_seed} --sigma2 {' '.join(f'{x:g}' for x in sigma2s)}",
@@ -133,7 +140,8 @@ def plot(runs: list[dict], path: Path) -> None:
                 if not x["constant"]:  # c(s) and its refits, at the median of what they ask on the data
                     ax.plot([x["ask_label_quantile"]], [x["normalized_mean"]], "*" if x["asked"] == "c(s)" else "s",
                             color=line.get_color(), mfc="none", ms=9)
-                    ax.annotate(x["asked"].replace("c(s) ", "") if x["asked"] != "c(s)" else "c(s), 0.98",
+                    own = f"c(s), {r['sigma2_as_trained']:g}" if "sigma2_as_trained" in r else "c(s) as trained"
+                    ax.annotate(x["asked"].replace("c(s) ", "") if x["asked"] != "c(s)" else own,
                                 (x["ask_label_quantile"], x["normalized_mean"]), fontsize=6)
         ax.set_title(f"{key[0]}/{key[1]}", fontsize=8)
         ax.set(xlabel="median ask, as a quantile of the training labels",
@@ -160,7 +168,12 @@ def main(argv=None) -> int:
         missing = [f for f in ("checkpoint.pt", ADVANTAGE_FILE) if not (d / f).exists()]
         if missing:
             raise SystemExit(f"{d} has no {' or '.join(missing)}: pass a CGM trial folder (e.g. cache/grid/table3/...)")
-    runs = json.loads(args.out.read_text())["runs"] if args.out.exists() else []
+    stored = json.loads(args.out.read_text()) if args.out.exists() else {}
+    if stored.get("named_in_advance", NAMED_IN_ADVANCE) != NAMED_IN_ADVANCE:
+        raise SystemExit(f"{args.out} records another sigma2 named in advance ({stored['named_in_advance']}) than "
+                         f"this script ({NAMED_IN_ADVANCE}): a choice made in advance is not changed after the "
+                         "probes it is tested on; write a new store with --out")
+    runs = stored.get("runs", [])
     for d in args.run_dirs:
         key = (d.resolve().parent.name, d.name, args.eval_seed)
         if any((r["grid"], r["run"], r["eval_seed"]) == key for r in runs):

@@ -1,5 +1,6 @@
 """scripts/ae_conditioning.py: the probe that asks a trained CGM for other advantages than c(s)."""
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,7 @@ def test_the_probe_asks_the_labels_quantiles_and_reports_every_ask(run):
     stored = load_agent(folder / "checkpoint.pt").predictor.predict(small.observations)
     assert not asked["c(s)"]["constant"] and asked["c(s)"]["median_ask"] == pytest.approx(np.median(stored), abs=1e-3)
     assert r["labels_reproduced"] is True and r["same_as_trial"] is None
+    assert r["sigma2_as_trained"] == preset("lesson", "cgm").predictor.sigma2  # what the fixture trained with
     assert all(np.isfinite(x["normalized_mean"]) and x["length_mean"] >= 1 for x in r["results"])
     assert mod.ConstantAdvantage(2.5).predict(np.zeros((3, 11))).tolist() == [2.5, 2.5, 2.5]
 
@@ -74,3 +76,16 @@ def test_bad_input_is_refused_before_anything_runs(tmp_path, capsys):
         mod.main([str(tmp_path), "--sigma2", "1.5", "--out", str(tmp_path / "o.json")])
     assert "--sigma2 must lie in (0, 1)" in capsys.readouterr().err
     assert not (tmp_path / "o.json").exists()
+
+
+def test_a_store_that_named_another_sigma2_in_advance_is_not_rewritten(run, tmp_path):
+    """The sigma2 named in advance is a record: a store holding another choice is refused, left as it was."""
+    folder, _ = run
+    mod = load_script()
+    out = tmp_path / "probe.json"
+    out.write_text(json.dumps({"named_in_advance": {"sigma2": 0.6, "named_after": []}, "runs": []}))
+    before = out.read_text()
+    with pytest.raises(SystemExit, match="another sigma2 named in advance"):
+        mod.main([str(folder), "--out", str(out), "--episodes", "1"])
+    assert out.read_text() == before
+

@@ -24,8 +24,9 @@ def test_readme_holds_the_table_the_store_gives(name):
     blocks = [b.strip() for b in getattr(load_script(), name)().split("\n\n") if b.strip()]
     assert blocks
     for block in blocks:
-        missing = [line for line in block.splitlines() if line not in readme]
-        assert block in readme, (
-            f"README.md lacks the {name}() block that starts {block.splitlines()[0][:70]!r} "
-            f"(lines not in README: {missing[:3]}); print it with `python scripts/readme_tables.py` and paste it")
-
+        first = block.splitlines()[0]
+        near = [x for x in block.splitlines() if x not in readme]
+        # the whole block between blank lines: a stale row left above or below a fresh copy fails too
+        assert f"\n\n{block}\n\n" in f"\n\n{readme}\n\n", (
+            f"README.md lacks the {name}() block {first[:60]!r}... as a paragraph of its own (lines not in README: "
+            f"{near[:2]}); print it with `python scripts/readme_tables.py` and paste it between blank lines")

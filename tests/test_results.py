@@ -205,34 +205,53 @@ def test_paired_scores_keeps_only_the_trials_both_grids_finished(store):
         R.paired_scores(spec, longer, root)
 
 
-def probe_run(grid, run, seed, own, consts, refits, success=None):
+
+def probe_run(grid, run, seed, own, consts, refits, success=None, dataset=None):
     """One probe record as scripts/ae_conditioning.py writes it (only the fields probe_markdown reads)."""
     def row(asked, score, constant, i):
         x = {"asked": asked, "constant": constant, "normalized_mean": score}
         return x | ({"success_rate": success[i]} if success else {})
     res = [row("c(s)", own, False, 0)] + [row(f"label q{q:g}", v, True, 1 + i) for i, (q, v) in enumerate(consts)]
     res += [row(f"c(s) sigma2={s2:g}", v, False, 1 + len(consts) + i) for i, (s2, v) in enumerate(refits)]
-    return {"grid": grid, "run": run, "eval_seed": seed, "results": res}
+    return {"grid": grid, "run": run, "dataset": dataset or run.split("__")[0], "eval_seed": seed,
+            "sigma2_as_trained": 0.98, "results": res}
 
 
 def test_probe_markdown_by_hand():
-    store = {"named_in_advance": {"sigma2": 0.7, "named_after": ["mazes/pm__cgm__seed0"]}, "runs": [
-        probe_run("mazes", "pm__cgm__seed0", 100, 8.0, [(0.5, 1.0), (0.75, 9.0)], [(0.5, 7.0), (0.7, 10.0)],
+    store = {"named_in_advance": {"sigma2": 0.7, "when": "then", "named_after": ["mazes/pointmaze-a__cgm__seed0"]},
+             "runs": [
+        probe_run("mazes", "pointmaze-a__cgm__seed0", 100, 8.0, [(0.5, 1.0), (0.75, 9.0)], [(0.5, 7.0), (0.7, 10.0)],
                   success=[0.8, 0.2, 0.6, 0.8, 1.0]),
-        probe_run("table3", "h__cgm__seed0", 100, 10.0, [(0.5, 90.0)], [(0.5, 78.0), (0.7, 76.0)]),
-        probe_run("table3", "h__cgm__seed0", 200, 20.0, [(0.5, 80.0)], [(0.7, 81.0)]),
-        probe_run("mazes", "pl__cgm__seed0", 100, 3.0, [(0.5, 3.0)], [(0.5, 3.0), (0.7, 3.0)])]}
+        probe_run("table3", "hopper-x__cgm__seed0", 100, 10.0, [(0.5, 90.0)], [(0.5, 78.0), (0.7, 76.0)]),
+        probe_run("table3", "hopper-x__cgm__seed0", 200, 20.0, [(0.5, 80.0)], [(0.7, 81.0)]),
+        probe_run("mazes", "pointmaze-b__cgm__seed0", 100, 0.0, [(0.5, 0.0)], [(0.5, 0.0), (0.7, 0.0)]),
+        probe_run("mazes", "pointmaze-c__cgm__seed0", 100, 5.0, [(0.02, 6.0)], [(0.5, 2.0), (0.7, 3.0)]),
+        probe_run("mazes", "pointmaze-d__cgm__seed0", 100, 5.0, [(0.5, 6.0)], [(0.5, 2.0)])]}
     lines = R.probe_markdown(store).splitlines()
     assert lines[0] == "| trial | reset seeds | c(s) as trained | best constant ask | c(s) sigma2 0.5 | c(s) sigma2 0.7 |"
-    assert lines[2] == ("| mazes/pm__cgm__seed0 (named after it) | 100+ | 8.0, 80 % | 9.0, 60 % (q0.75) | "
-                        "7.0, 80 % | **10.0, 100 %** |")
-    assert lines[3] == "| table3/h__cgm__seed0 | 100+ | 10.0 | **90.0** (q0.5) | 78.0 | 76.0 |"
-    assert lines[4] == "| table3/h__cgm__seed0 | 200+ | 20.0 | 80.0 (q0.5) | — | **81.0** |"  # no 0.5 refit
-    # only the probes of trials it was not named after count, per grid: 76 - 10 = +66, 81 - 20 = +61; 3 - 3 = 0
-    assert lines[-2:] == ["- table3: 2 probes of 1 trial, higher on 2, lower on 0, level on 0; +63.5 points on "
-                          "average (from +61.0 to +66.0)",
-                          "- mazes: 1 probe of 1 trial, higher on 0, lower on 0, level on 1; +0.0 points on average "
-                          "(from +0.0 to +0.0)"]
-    assert lines[5] == "| mazes/pl__cgm__seed0 | 100+ | 3.0 | 3.0 (q0.5) | 3.0 | 3.0 |"  # all tied: no bold
+    assert lines[2] == ("| mazes/pointmaze-a__cgm__seed0 (sigma2 0.7 chosen on it) | 100+ | 8.0, 80 % | "
+                        "9.0, 60 % (75 % label) | 7.0, 80 % | **10.0, 100 %** |")
+    assert lines[3] == "| table3/hopper-x__cgm__seed0 | 100+ | 10.0 | **90.0** (50 % label) | 78.0 | 76.0 |"
+    assert lines[4] == "| table3/hopper-x__cgm__seed0 | 200+ | 20.0 | 80.0 (50 % label) | — | **81.0** |"  # no 0.5
+    assert lines[5] == "| mazes/pointmaze-b__cgm__seed0 | 100+ | 0.0 | 0.0 (50 % label) | 0.0 | 0.0 |"  # ties: no bold
+    assert lines[9] == "c(s) as trained: sigma2 = 0.98 in every run."
+    # per env, only trials it was not chosen on: hopper 76 - 10 = +66, 81 - 20 = +61; pointmaze c: 3 - 5 = -2
+    # (b: every ask ties, d: no 0.7 refit: named, not counted)
+    assert lines[11].startswith("sigma2 = 0.7, named in advance (then) after 1 trial, against c(s) as trained")
+    assert lines[12:] == [
+        "- hopper: 2 probes of 1 trial, higher on 2, lower on 0, level on 0; +63.5 points on average "
+        "(from +61.0 to +66.0)",
+        "- pointmaze: 1 probe of 1 trial, higher on 0, lower on 1, level on 0; -2.0 points on average "
+        "(from -2.0 to -2.0); not counted (every ask scores the same): mazes/pointmaze-b__cgm__seed0 (100+); "
+        "not counted (no sigma2 0.7 refit): mazes/pointmaze-d__cgm__seed0 (100+)"]
+
+
+def test_probe_markdown_refuses_a_store_it_cannot_read():
     with pytest.raises(ValueError, match="at least one run"):
         R.probe_markdown({"runs": []})
+    run = probe_run("table3", "hopper-x__cgm__seed0", 100, 10.0, [(0.5, 90.0)], [])
+    run["results"] = run["results"][1:]  # no c(s) row
+    with pytest.raises(ValueError, match="hopper-x__cgm__seed0.*lacks its c\\(s\\) row"):
+        R.probe_markdown({"runs": [run]})
+    no_choice = R.probe_markdown({"runs": [probe_run("table3", "hopper-x__cgm__seed0", 100, 10.0, [(0.5, 9.0)], [])]})
+    assert "named in advance" not in no_choice and "chosen on it" not in no_choice

@@ -196,51 +196,84 @@ def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) ->
 
 
 def probe_markdown(store: dict) -> str:
-    """The test-time-ask probe (``scripts/ae_conditioning.py``, stored in :data:`PROBE_FILE`) in one row per
-    probed trial and set of reset seeds: the score with the trial's own c(s), with the best constant ask,
-    and with c(s) refitted at each other sigma2 (on a maze also the success rate; the best of the row in
-    bold). Then the fair comparison: the sigma2 the store names in advance (``named_in_advance``) against
-    the trial's own c(s), counted only on the trials it was not named after."""
+    """The test-time-ask probe (``scripts/ae_conditioning.py``, stored in :data:`PROBE_FILE`) as a table.
+
+    One row per probed trial and set of reset seeds (``eval_seed``+): the score with c(s) as the trial was
+    trained, with the best of its constant asks (and which label quantile that was), and with c(s) refitted
+    at each other sigma2; with the success rate too where the evaluation recorded one. Bold: the best score
+    of the row as shown (one decimal; none where every ask ties). A line under the table gives the sigma2 the
+    trials were trained with (``sigma2_as_trained``). Then the fair comparison, where the store names a sigma2
+    in advance (``named_in_advance``: the value, the trials it was chosen on, when): its refit against c(s) as
+    trained, per env (an env's scores share a scale: PointMaze's is a return, AntMaze's a success rate), only
+    on trials it was not chosen on; runs where every ask ties (a policy that never reaches the goal) or that
+    lack the refit are named instead of counted."""
     runs = store.get("runs") or []
     if not runs:
         raise ValueError("probe_markdown needs a probe store with at least one run (scripts/ae_conditioning.py "
                          f"writes one to {PROBE_FILE}); got {sorted(store)!r}")
     named = store.get("named_in_advance") or {}
-    after = set(named.get("named_after", []))
+    after = set(named.get("named_after", [])) if "sigma2" in named else set()
 
-    def refits(r: dict) -> dict[float, dict]:
-        return {float(x["asked"].split("=")[1]): x for x in r["results"] if x["asked"].startswith("c(s) sigma2=")}
+    def key(r: dict) -> str:
+        return f"{r['grid']}/{r['run']}"
 
-    def cell(x: dict, best: float | None) -> str:
-        txt = f"{x['normalized_mean']:.1f}" + (f", {100 * x['success_rate']:.0f} %" if "success_rate" in x else "")
-        return f"**{txt}**" if x["normalized_mean"] == best else txt
+    def parts(r: dict) -> tuple[dict, list[dict], dict[float, dict]]:
+        own = [x for x in r["results"] if x["asked"] == "c(s)"]
+        const = [x for x in r["results"] if x["constant"]]
+        if not own or not const:
+            raise ValueError(f"probe run {key(r)} (reset seeds {r['eval_seed']}+) lacks its c(s) row or its "
+                             "constant asks; every run of scripts/ae_conditioning.py has both")
+        return own[0], const, {float(x["asked"].split("=")[1]): x for x in r["results"]
+                               if x["asked"].startswith("c(s) sigma2=")}
 
-    sigma2s = sorted({s2 for r in runs for s2 in refits(r)})
+    def shown(x: dict) -> str:
+        return f"{x['normalized_mean']:.1f}" + (f", {100 * x['success_rate']:.0f} %" if "success_rate" in x else "")
+
+    sigma2s = sorted({s2 for r in runs for s2 in parts(r)[2]})
     lines = ["| trial | reset seeds | c(s) as trained | best constant ask | "
              + " | ".join(f"c(s) sigma2 {s2:g}" for s2 in sigma2s) + " |", "|---" * (4 + len(sigma2s)) + "|"]
     for r in runs:
-        own = next(x for x in r["results"] if x["asked"] == "c(s)")
-        const = max((x for x in r["results"] if x["constant"]), key=lambda x: x["normalized_mean"])
-        ref = refits(r)
-        scores = [x["normalized_mean"] for x in [own, const, *ref.values()]]
-        best = max(scores) if max(scores) > min(scores) else None  # a row of ties has no best
-        key = f"{r['grid']}/{r['run']}"
-        lines.append(f"| {key}{' (named after it)' if key in after else ''} | {r['eval_seed']}+ | {cell(own, best)} | "
-                     f"{cell(const, best)} ({const['asked'].removeprefix('label ')}) | "
-                     + " | ".join(cell(ref[s2], best) if s2 in ref else "—" for s2 in sigma2s) + " |")
-    if "sigma2" in named:
-        s2 = float(named["sigma2"])
-        test = [r for r in runs if f"{r['grid']}/{r['run']}" not in after and s2 in refits(r)]
-        if test:
-            lines.append(f"\nsigma2 = {s2:g} (named in advance after {len(after)} trial{'s' * (len(after) != 1)}) against each trial's own "
-                         "c(s), on the probes of the trials it was not named after, per grid:")
-        for g in dict.fromkeys(r["grid"] for r in test):  # a grid's scores share a scale; grids do not
-            rs = [r for r in test if r["grid"] == g]
-            d = [refits(r)[s2]["normalized_mean"] - next(x for x in r["results"] if x["asked"] == "c(s)")["normalized_mean"]
-                 for r in rs]
-            n, k = len(rs), len({r["run"] for r in rs})
-            lines.append(f"- {g}: {n} probe{'s' * (n != 1)} of {k} trial{'s' * (k != 1)}, higher on "
-                         f"{sum(x > 0 for x in d)}, lower on {sum(x < 0 for x in d)}, level on {sum(x == 0 for x in d)}; "
-                         f"{np.mean(d):+.1f} points on average (from {min(d):+.1f} to {max(d):+.1f})")
-    return "\n".join(lines) + "\n"
+        own, const, ref = parts(r)
+        top = max(const, key=lambda x: x["normalized_mean"])
+        cells = [own, top, *ref.values()]
+        vals = [round(x["normalized_mean"], 1) for x in cells]
+        best = max(vals) if max(vals) > min(vals) else None  # a row of ties has no best
 
+        def cell(x: dict) -> str:
+            return f"**{shown(x)}**" if round(x["normalized_mean"], 1) == best else shown(x)
+
+        q = 100 * float(top["asked"].removeprefix("label q"))
+        chosen = f" (sigma2 {named['sigma2']:g} chosen on it)" if key(r) in after else ""
+        lines.append(f"| {key(r)}{chosen} | {r['eval_seed']}+ | {cell(own)} | {cell(top)} ({q:g} % label) | "
+                     + " | ".join(cell(ref[s2]) if s2 in ref else "—" for s2 in sigma2s) + " |")
+    trained = sorted({r["sigma2_as_trained"] for r in runs if "sigma2_as_trained" in r})
+    lines.append("\nc(s) as trained: sigma2 = " + (" or ".join(f"{x:g}" for x in trained) or "not recorded")
+                 + (" in every run" if all("sigma2_as_trained" in r for r in runs) else " where recorded") + ".")
+    if "sigma2" not in named:
+        return "\n".join(lines) + "\n"
+    s2 = float(named["sigma2"])
+    held = [r for r in runs if key(r) not in after]
+    lines.append(f"\nsigma2 = {s2:g}, named in advance ({named.get('when', 'when: not recorded')}) after "
+                 f"{len(after)} trial{'s' * (len(after) != 1)}, against c(s) as trained on the trials it was not "
+                 "chosen on, per env:")
+    for env in dict.fromkeys(r["dataset"].split("-")[0] for r in held):
+        rs = [r for r in held if r["dataset"].split("-")[0] == env]
+        no_refit = [r for r in rs if s2 not in parts(r)[2]]
+        ties = [r for r in rs if r not in no_refit and len({round(x["normalized_mean"], 1) for x in r["results"]}) == 1]
+        use = [r for r in rs if r not in no_refit and r not in ties]
+        txt = f"- {env}: "
+        if use:
+            d = [parts(r)[2][s2]["normalized_mean"] - parts(r)[0]["normalized_mean"] for r in use]
+            n, k = len(use), len({key(r) for r in use})
+            txt += (f"{n} probe{'s' * (n != 1)} of {k} trial{'s' * (k != 1)}, higher on {sum(x > 0 for x in d)}, "
+                    f"lower on {sum(x < 0 for x in d)}, level on {sum(x == 0 for x in d)}; {np.mean(d):+.1f} points "
+                    f"on average (from {min(d):+.1f} to {max(d):+.1f})")
+        else:
+            txt += "no probe to count"
+        for what, rr in (("every ask scores the same", ties), (f"no sigma2 {s2:g} refit", no_refit)):
+            if rr:
+                txt += f"; not counted ({what}): " + ", ".join(f"{key(r)} ({r['eval_seed']}+)" for r in rr)
+        lines.append(txt)
+    if not held:
+        lines.append("- no probe yet of a trial it was not chosen on")
+    return "\n".join(lines) + "\n"
