@@ -34,7 +34,7 @@ from cgm_lite.advantage.value import fit_value
 from cgm_lite.config import RunConfig
 from cgm_lite.data import load_dataset
 from cgm_lite.data.normalizer import ObsNormalizer
-from cgm_lite.experiments import grid
+from cgm_lite.experiments import grid, results
 from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, EVAL_SEED, load_agent
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.experiments.train import load_checkpoint
@@ -159,7 +159,7 @@ def main(argv=None) -> int:
                     help=f"reset seed of the first episode (default {EVAL_SEED}, the grid's; another: fresh episodes)")
     ap.add_argument("--sigma2", type=float, nargs="*", default=[0.5, 0.7, 0.9],
                     help="expectiles of the refitted c(s), each in (0, 1) (none: skip the refits)")
-    ap.add_argument("--out", type=Path, default=ROOT / "data" / "results" / "ae_conditioning.json")
+    ap.add_argument("--out", type=Path, default=results.PROBE_FILE)
     args = ap.parse_args(argv)
     bad = [s2 for s2 in args.sigma2 if not 0 < s2 < 1]
     if bad or args.episodes < 1:

@@ -88,4 +88,3 @@ def test_a_store_that_named_another_sigma2_in_advance_is_not_rewritten(run, tmp_
     with pytest.raises(SystemExit, match="another sigma2 named in advance"):
         mod.main([str(folder), "--out", str(out), "--episodes", "1"])
     assert out.read_text() == before
-

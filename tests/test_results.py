@@ -205,7 +205,6 @@ def test_paired_scores_keeps_only_the_trials_both_grids_finished(store):
         R.paired_scores(spec, longer, root)
 
 
-
 def probe_run(grid, run, seed, own, consts, refits, success=None, dataset=None):
     """One probe record as scripts/ae_conditioning.py writes it (only the fields probe_markdown reads)."""
     def row(asked, score, constant, i):
@@ -221,12 +220,15 @@ def test_probe_markdown_by_hand():
     store = {"named_in_advance": {"sigma2": 0.7, "when": "then", "named_after": ["mazes/pointmaze-a__cgm__seed0"]},
              "runs": [
         probe_run("mazes", "pointmaze-a__cgm__seed0", 100, 8.0, [(0.5, 1.0), (0.75, 9.0)], [(0.5, 7.0), (0.7, 10.0)],
-                  success=[0.8, 0.2, 0.6, 0.8, 1.0]),
-        probe_run("table3", "hopper-x__cgm__seed0", 100, 10.0, [(0.5, 90.0)], [(0.5, 78.0), (0.7, 76.0)]),
-        probe_run("table3", "hopper-x__cgm__seed0", 200, 20.0, [(0.5, 80.0)], [(0.7, 81.0)]),
-        probe_run("mazes", "pointmaze-b__cgm__seed0", 100, 0.0, [(0.5, 0.0)], [(0.5, 0.0), (0.7, 0.0)]),
-        probe_run("mazes", "pointmaze-c__cgm__seed0", 100, 5.0, [(0.02, 6.0)], [(0.5, 2.0), (0.7, 3.0)]),
-        probe_run("mazes", "pointmaze-d__cgm__seed0", 100, 5.0, [(0.5, 6.0)], [(0.5, 2.0)])]}
+                  success=[0.8, 0.2, 0.6, 0.8, 1.0], dataset="pointmaze-umaze"),
+        probe_run("table3", "hopper-x__cgm__seed0", 100, 10.0, [(0.5, 90.0)], [(0.5, 78.0), (0.7, 76.0)],
+                  dataset="hopper-medium-expert"),
+        probe_run("table3", "hopper-x__cgm__seed0", 200, 20.0, [(0.5, 80.0)], [(0.7, 81.0)], dataset="hopper-medium-expert"),
+        probe_run("mazes", "pointmaze-b__cgm__seed0", 100, 0.0, [(0.5, 0.0)], [(0.5, 0.0), (0.7, 0.0)],
+                  dataset="pointmaze-large"),
+        probe_run("mazes", "pointmaze-c__cgm__seed0", 100, 5.0, [(0.02, 6.0)], [(0.5, 2.0), (0.7, 3.0)],
+                  dataset="pointmaze-umaze"),
+        probe_run("mazes", "pointmaze-d__cgm__seed0", 100, 5.0, [(0.5, 6.0)], [(0.5, 2.0)], dataset="pointmaze-medium")]}
     lines = R.probe_markdown(store).splitlines()
     assert lines[0] == "| trial | reset seeds | c(s) as trained | best constant ask | c(s) sigma2 0.5 | c(s) sigma2 0.7 |"
     assert lines[2] == ("| mazes/pointmaze-a__cgm__seed0 (sigma2 0.7 chosen on it) | 100+ | 8.0, 80 % | "

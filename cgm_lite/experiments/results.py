@@ -229,11 +229,12 @@ def probe_markdown(store: dict) -> str:
     def shown(x: dict) -> str:
         return f"{x['normalized_mean']:.1f}" + (f", {100 * x['success_rate']:.0f} %" if "success_rate" in x else "")
 
-    sigma2s = sorted({s2 for r in runs for s2 in parts(r)[2]})
+    parsed = {id(r): parts(r) for r in runs}  # (c(s) row, constant asks, refits by sigma2) per run
+    sigma2s = sorted({s2 for own, const, ref in parsed.values() for s2 in ref})
     lines = ["| trial | reset seeds | c(s) as trained | best constant ask | "
              + " | ".join(f"c(s) sigma2 {s2:g}" for s2 in sigma2s) + " |", "|---" * (4 + len(sigma2s)) + "|"]
     for r in runs:
-        own, const, ref = parts(r)
+        own, const, ref = parsed[id(r)]
         top = max(const, key=lambda x: x["normalized_mean"])
         cells = [own, top, *ref.values()]
         vals = [round(x["normalized_mean"], 1) for x in cells]
@@ -256,14 +257,14 @@ def probe_markdown(store: dict) -> str:
     lines.append(f"\nsigma2 = {s2:g}, named in advance ({named.get('when', 'when: not recorded')}) after "
                  f"{len(after)} trial{'s' * (len(after) != 1)}, against c(s) as trained on the trials it was not "
                  "chosen on, per env:")
-    for env in dict.fromkeys(r["dataset"].split("-")[0] for r in held):
-        rs = [r for r in held if r["dataset"].split("-")[0] == env]
-        no_refit = [r for r in rs if s2 not in parts(r)[2]]
+    for env in dict.fromkeys(parse_name(r["dataset"])[0] for r in held):
+        rs = [r for r in held if parse_name(r["dataset"])[0] == env]
+        no_refit = [r for r in rs if s2 not in parsed[id(r)][2]]
         ties = [r for r in rs if r not in no_refit and len({round(x["normalized_mean"], 1) for x in r["results"]}) == 1]
         use = [r for r in rs if r not in no_refit and r not in ties]
         txt = f"- {env}: "
         if use:
-            d = [parts(r)[2][s2]["normalized_mean"] - parts(r)[0]["normalized_mean"] for r in use]
+            d = [parsed[id(r)][2][s2]["normalized_mean"] - parsed[id(r)][0]["normalized_mean"] for r in use]
             n, k = len(use), len({key(r) for r in use})
             txt += (f"{n} probe{'s' * (n != 1)} of {k} trial{'s' * (k != 1)}, higher on {sum(x > 0 for x in d)}, "
                     f"lower on {sum(x < 0 for x in d)}, level on {sum(x == 0 for x in d)}; {np.mean(d):+.1f} points "
