@@ -353,6 +353,7 @@ def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
         assert r["updates"] == 50 and r["curve"][-1]["step"] == 50 and len(r["curve"]) == 1
         assert r["score"]["normalized_mean"] == r["curve"][-1]["normalized_mean"]
         assert set(r["versions"]) >= {"cgm_lite", "torch", "mujoco"} and len(r["dataset_fingerprint"]) == 12
+        assert len(r["dataset_arrays"]) == 12 and r["dataset_arrays"] != r["dataset_fingerprint"]
     assert not ray_processes(before), "Ray processes left after the grid"
     # 3. the table
     res = subprocess.run([sys.executable, "-m", "cgm_lite", "results", str(TINY), "--results",

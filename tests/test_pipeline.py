@@ -222,6 +222,28 @@ def test_dataset_fingerprint_is_the_recipe_or_a_hash_of_the_arrays():
     assert dataset_fingerprint(ds) == "recipe-abc"  # a regenerated dataset's recipe wins
 
 
+def test_dataset_arrays_hash_tells_apart_arrays_one_recipe_gave_on_two_machines(tmp_path):
+    """Same recipe fingerprint, other arrays (as on another kind of processor): the hash differs, and a
+    checkpoint made on the one is not resumed on the other."""
+    import hashlib
+
+    import pytest as _pytest
+    from cgm_lite.config import preset
+    from cgm_lite.experiments.pipeline import dataset_arrays_hash, train_agent
+    from tests.toys import toy_dataset
+    here, there = toy_dataset(200), toy_dataset(200)
+    there.rewards[7] = np.nextafter(there.rewards[7], np.float32(np.inf))  # one last bit
+    here.meta = dict(here.meta, fingerprint="recipe-abc")
+    there.meta = dict(there.meta, fingerprint="recipe-abc")
+    by_hand = hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes()
+                                      for a in (here.observations, here.actions, here.rewards))).hexdigest()[:12]
+    assert dataset_arrays_hash(here) == by_hand != dataset_arrays_hash(there)
+    cfg = preset("lesson", "bc").override({"train": {"steps": 4, "checkpoint_every": 2}})
+    train_agent(here, "bc", cfg, out_dir=tmp_path, progress=False)
+    with _pytest.raises(ValueError, match=f"dataset_arrays: '{by_hand}' in the checkpoint"):
+        train_agent(there, "bc", cfg.override({"train": {"steps": 8}}), out_dir=tmp_path, progress=False)
+
+
 def test_resume_refuses_another_dataset(tmp_path):
     import pytest as _pytest
     from cgm_lite.config import preset
@@ -255,3 +277,13 @@ def test_a_finished_advantage_stage_is_kept_and_reused(tmp_path, ds, monkeypatch
     assert len(calls) == 1 and res.steps == 5  # resumed without redoing the stage
     with pytest.raises(ValueError, match=r"advantage_stage.pt was made with other settings \(gae differ"):
         pipeline.train_agent(ds, "cgm", longer.override({"gae": {"lam": 0.5}}), out_dir=tmp_path, progress=False)
+    # a stage file from before the arrays were recorded is still reused; one made on other arrays is not
+    old = dict(first, key={k: v for k, v in first["key"].items() if k != "dataset_arrays"})
+    torch.save(old, tmp_path / pipeline.ADVANTAGE_FILE)
+    (tmp_path / "checkpoint.pt").unlink()
+    pipeline.train_agent(ds, "cgm", cfg, out_dir=tmp_path, progress=False)
+    assert len(calls) == 1
+    torch.save(dict(first, key=first["key"] | {"dataset_arrays": "0123456789ab"}), tmp_path / pipeline.ADVANTAGE_FILE)
+    (tmp_path / "checkpoint.pt").unlink()
+    with pytest.raises(ValueError, match=r"other settings \(dataset_arrays differ"):
+        pipeline.train_agent(ds, "cgm", cfg, out_dir=tmp_path, progress=False)

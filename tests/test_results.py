@@ -195,6 +195,16 @@ def test_paired_scores_keeps_only_the_trials_both_grids_finished(store):
     assert [(r["id"], r["column"], r["seed"], r["a"], r["b"], r["settings"], r["same_data"]) for r in rows] == [
         ("hopper-medium__cgm__seed1", "cgm", 1, 40.0, 35.0, ["train.bf16"], False),   # no fingerprints
         ("walker2d-medium__dt__seed1", "dt", 1, 8.0, 6.0, ["train.bf16"], False)]
+    for name, fp, arrays in (("s", "x", "a1"), ("o", "x", "a2")):  # one recipe, other arrays: not the same data
+        p = root / name / "walker2d-medium__dt__seed1.json"
+        p.write_text(json.dumps(json.loads(p.read_text()) | {"dataset_fingerprint": fp, "dataset_arrays": arrays}))
+    assert [r["same_data"] for r in R.paired_scores(spec, other, root)] == [False, False]
+    p = root / "o" / "walker2d-medium__dt__seed1.json"
+    p.write_text(json.dumps(json.loads(p.read_text()) | {"dataset_arrays": "a1"}))
+    assert [r["same_data"] for r in R.paired_scores(spec, other, root)] == [False, True]
+    r = json.loads(p.read_text())
+    p.write_text(json.dumps({k: v for k, v in r.items() if k != "dataset_arrays"}))  # older results: the recipe
+    assert [r["same_data"] for r in R.paired_scores(spec, other, root)] == [False, True]
     write(root / "s", "hopper-medium", "bc", 0, [3.0]), write(root / "o", "hopper-medium", "bc", 0, [3.5])
     d = {k: v for k, v in spec.to_dict().items() if k != "name"} | {"algos": ["cgm", "dt", "bc"]}
     with_bc = G.spec_from_dict(d, "s")

@@ -336,7 +336,7 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
     import torch
 
     from cgm_lite.data.regenerated import load_dataset
-    from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_fingerprint, train_agent
+    from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_arrays_hash, dataset_fingerprint, train_agent
 
     torch.set_num_threads(1)
     spec, trial = GridSpec(**spec_dict), Trial(**trial)
@@ -348,7 +348,8 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
     last = res.curve[-1]
     state = torch.load(res.checkpoint, map_location="cpu", weights_only=True)
     result = {"format": RESULT_FORMAT, "trial": asdict(trial), "id": trial.id, "spec": spec.to_dict(),
-              "dataset_fingerprint": dataset_fingerprint(ds), "versions": versions(),
+              "dataset_fingerprint": dataset_fingerprint(ds), "dataset_arrays": dataset_arrays_hash(ds),
+              "versions": versions(),
               "updates": res.steps, "curve": res.curve, "eval_seed": EVAL_SEED,
               "score": {"normalized_mean": last["normalized_mean"], "normalized_std": last["normalized_std"],
                         "return_mean": last["return_mean"], "step": last["step"],

@@ -56,21 +56,24 @@ ADVANTAGE_FILE = "advantage_stage.pt"  # in the run folder: the labels and c(s) 
 
 
 def cached_advantage_stage(dataset, cfg: RunConfig, seed: int, normalizer: ObsNormalizer, progress: bool,
-                           out_dir, fingerprint: str) -> tuple[np.ndarray, float, Predictor]:
+                           out_dir, fingerprint: str, arrays: str) -> tuple[np.ndarray, float, Predictor]:
     """:func:`advantage_stage` once per run folder: (AE labels (N,), adv_factor, c(s)).
 
     A finished stage is kept in ``out_dir/advantage_stage.pt`` (atomic, ``weights_only``), so a rerun
     after an interruption goes straight to training with the same labels (the stage is deterministic under
-    the seed: the same numbers as recomputing them). A stage file made with other settings, data or seed is
-    refused, like a checkpoint.
+    the seed: the same numbers as recomputing them). A stage file made with other settings, data (recipe
+    ``fingerprint`` or ``arrays``, see :func:`dataset_arrays_hash`) or seed is refused, like a checkpoint; a
+    file from before the arrays were recorded is checked on the rest.
     """
     key = {"value": asdict(cfg.value), "gae": asdict(cfg.gae), "predictor": asdict(cfg.predictor),
-           "seed": int(seed), "dataset_fingerprint": fingerprint}
+           "seed": int(seed), "dataset_fingerprint": fingerprint, "dataset_arrays": arrays}
     path = Path(out_dir) / ADVANTAGE_FILE if out_dir is not None else None
     if path is not None and path.exists():
         state = torch.load(path, map_location="cpu", weights_only=True)
-        if state.get("key") != key:
-            diffs = [k for k in key if state.get("key", {}).get(k) != key[k]]
+        saved = dict(state.get("key") or {})
+        saved.setdefault("dataset_arrays", arrays)  # older files did not record the arrays
+        if saved != key:
+            diffs = [k for k in key if saved.get(k) != key[k]]
             raise ValueError(f"{path} was made with other settings ({', '.join(diffs)} differ): resume with "
                              "the same ones or choose another out_dir (nothing is overwritten)")
         return state["advantages"].numpy(), float(state["adv_factor"]), Predictor.from_blob(state["predictor"], str(path))
@@ -83,14 +86,22 @@ def cached_advantage_stage(dataset, cfg: RunConfig, seed: int, normalizer: ObsNo
     return np.asarray(ae.advantages, np.float32), float(ae.adv_factor), predictor
 
 
-def dataset_fingerprint(dataset) -> str:
-    fp = dataset.meta.get("fingerprint")
-    if fp:
-        return fp
+def dataset_arrays_hash(dataset) -> str:
+    """12 hex digits of SHA-256 over the observations, actions and rewards: what the data *is*.
+
+    A regenerated dataset's recipe fingerprint names how it was made; the arrays it gives can still differ
+    between kinds of processor (the behaviour policy's float32 matmuls and tanh take other SIMD paths, and
+    the MuJoCo rollouts amplify the last-bit differences: walker2d-medium has 272 episodes on the Xeons of
+    sessions 6-13, 281 on an AMD EPYC). Results and checkpoints record both."""
     h = hashlib.sha256()
     for a in (dataset.observations, dataset.actions, dataset.rewards):
         h.update(np.ascontiguousarray(a).tobytes())
     return h.hexdigest()[:12]
+
+
+def dataset_fingerprint(dataset) -> str:
+    """The recipe fingerprint of a regenerated dataset, else :func:`dataset_arrays_hash`."""
+    return dataset.meta.get("fingerprint") or dataset_arrays_hash(dataset)
 
 
 def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
@@ -112,7 +123,8 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
         raise ValueError(f"dataset env {dataset.env_id!r} has no target return; known: {sorted(TARGET_RETURN)}")
     normalizer = ObsNormalizer.from_dataset(dataset)  # one set of statistics for V, c(s) and the policy
     extra = {"algo": algo, "env_id": dataset.env_id, "dataset": dataset.name,
-             "dataset_fingerprint": dataset_fingerprint(dataset), "preset": cfg.preset,
+             "dataset_fingerprint": dataset_fingerprint(dataset), "dataset_arrays": dataset_arrays_hash(dataset),
+             "preset": cfg.preset,
              "run_config": cfg.to_dict(), "obs_dim": dataset.obs_dim, "act_dim": dataset.act_dim,
              "normalizer": normalizer.state_dict()}
     if eval_every:  # a resumed run must evaluate the same way, or its curve would mix two kinds of points
@@ -120,7 +132,7 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
     predictor, target = None, None
     if spec.conditioning == "advantage":
         cond, adv_factor, predictor = cached_advantage_stage(dataset, cfg, seed, normalizer, progress, out_dir,
-                                                             extra["dataset_fingerprint"])
+                                                             extra["dataset_fingerprint"], extra["dataset_arrays"])
         extra |= {"predictor": predictor.to_blob(), "adv_factor": adv_factor}
     elif spec.conditioning == "rtg":
         cond, target = returns_to_go(dataset.rewards, dataset.terminals, dataset.timeouts), \

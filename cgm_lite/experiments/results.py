@@ -117,11 +117,13 @@ def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_R
         if tid not in rb:
             continue
         t = Trial(**r["trial"])
+        # the same data: the same recipe and, where both record them, the same arrays
         fa, fb = r.get("dataset_fingerprint"), rb[tid].get("dataset_fingerprint")
+        xa, xb = r.get("dataset_arrays"), rb[tid].get("dataset_arrays")
         rows.append({"id": tid, "dataset": t.dataset, "column": t.column, "seed": t.seed,
                      "a": r["score"]["normalized_mean"], "b": rb[tid]["score"]["normalized_mean"],
                      "settings": _differences(trial_config(a, t).to_dict(), trial_config(b, t).to_dict()),
-                     "same_data": fa is not None and fa == fb})
+                     "same_data": fa is not None and fa == fb and (xa is None or xb is None or xa == xb)})
     return rows
 
 

@@ -122,7 +122,7 @@ def check_same_settings(saved: dict, given: dict, ckpt) -> None:
         if isinstance(fields_, dict) and isinstance(run_s.get(sec), dict):
             diffs += [f"{sec}.{k}: {run_s[sec].get(k)!r} in the checkpoint, {v!r} now" for k, v in fields_.items()
                       if (sec, k) not in RESUMABLE_CHANGES and run_s[sec].get(k) != v]
-    for key in ("dataset_fingerprint", "evaluation"):
+    for key in ("dataset_fingerprint", "dataset_arrays", "evaluation"):  # each: where both record it
         if key in saved and key in given and saved[key] != given[key]:
             diffs.append(f"{key}: {saved[key]!r} in the checkpoint, {given[key]!r} now")
     if diffs:
