@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 import numpy as np
@@ -35,10 +36,10 @@ from cgm_lite.config import RunConfig
 from cgm_lite.data import load_dataset
 from cgm_lite.data.normalizer import ObsNormalizer
 from cgm_lite.experiments import grid, results
-from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, EVAL_SEED, load_agent
+from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, EVAL_SEED, dataset_arrays_hash, load_agent
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.experiments.train import load_checkpoint
-from cgm_lite.utils import write_result
+from cgm_lite.utils import cpu_description, write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 QUANTILES = (0.02, 0.25, 0.5, 0.75, 0.98, 1.0)
@@ -80,7 +81,9 @@ def refitted_predictors(run_dir: Path, ds, labels: np.ndarray, sigma2s) -> tuple
 
 def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = EVAL_SEED) -> dict:
     """One run: its labels' quantiles, c(s) on the data's states, and the score per asked advantage.
-    ``dataset``: the run's training data (default: loaded by the name its checkpoint records)."""
+    ``dataset``: the run's training data (default: loaded by the name its checkpoint records); refused when
+    the checkpoint records other arrays (made on another kind of processor, see ``dataset_arrays_hash``)."""
+    t0, c0 = time.time(), time.process_time()
     agent = load_agent(run_dir / "checkpoint.pt")
     if agent.conditioning != "advantage":
         raise SystemExit(f"{run_dir} holds a {agent.algo} run; this probe needs an advantage-conditioned one (cgm)")
@@ -89,6 +92,11 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
     ds = load_dataset(agent.info["dataset"], progress=False) if dataset is None else dataset
     if len(ds) != len(labels):
         raise SystemExit(f"{run_dir}: {len(labels)} labels but {agent.info['dataset']} has {len(ds)} transitions")
+    trained_on, here = agent.info.get("dataset_arrays"), dataset_arrays_hash(ds)
+    if trained_on is not None and trained_on != here:
+        raise SystemExit(f"{run_dir} was trained on other arrays of {agent.info['dataset']} ({trained_on}) than "
+                         f"this machine gives ({here}): the recipe is the same, the processor kind is not; probe "
+                         "it on a machine of the kind that trained it")
     c_of_s = agent.predictor
     refits, reproduced = refitted_predictors(run_dir, ds, labels, sigma2s) if sigma2s else ({}, None)
     asks = [("c(s)", c_of_s)] + [(f"label q{q:g}", ConstantAdvantage(np.quantile(labels, q))) for q in QUANTILES]
@@ -117,6 +125,8 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
             f"{run_dir.relative_to(ROOT) if run_dir.is_relative_to(ROOT) else run_dir} --episodes {episodes} "
             f"--eval-seed {eval_seed} --sigma2 {' '.join(f'{x:g}' for x in sigma2s)}",
             "labels": {f"q{q:g}": round(float(np.quantile(labels, q)), 3) for q in QUANTILES},
+            "dataset_arrays": here, "cpu": cpu_description(),
+            "times": {"seconds": round(time.time() - t0, 1), "cpu_seconds": round(time.process_time() - c0, 1)},
             "results": rows}
 
 

@@ -10,6 +10,10 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))  # run as a script from anywhere: the repository's cgm_lite
+sys.path.insert(0, str(ROOT / "scripts"))
+from cgm_lite.experiments import results as R  # noqa: E402
+from dataset_arrays import CARDS, OUT as ARRAYS_FILE, comparison_markdown  # noqa: E402
 
 # D4RL's sizes (Fu et al. 2020: 1M steps per level, medium-expert = both). We do not have the return
 # statistics or the medium-replay sizes of its files, so the table does not quote them.
@@ -29,6 +33,11 @@ def dataset_table() -> str:
         rows.append(f"| {name} | {c['transitions']:,} | {c['episodes']:,} | {c['normalized_mean']:.1f} +- "
                     f"{c['normalized_std']:.1f} | {D4RL_SIZE[level]} |")
     return "\n".join(rows)
+
+
+def dataset_arrays_table() -> str:
+    """The same recipes on other kinds of processor (scripts/dataset_arrays.py's store) beside the cards."""
+    return comparison_markdown(json.loads(ARRAYS_FILE.read_text()), json.loads(CARDS.read_text()))
 
 
 def maze_dataset_table() -> str:
@@ -98,8 +107,6 @@ def checkpoint_table() -> str:
 def experiment_tables() -> str:
     """Table 3 beside the published numbers (its cgm-noae column is ablation I), for the fp32 grid and the
     earlier bf16 one, and the compute the grids took."""
-    sys.path.insert(0, str(ROOT))
-    from cgm_lite.experiments import results as R
     out = []
     for name in ("table3", "table3_bf16", "ablation2"):
         spec = R.load_spec(ROOT / "experiments" / f"{name}.toml")
@@ -113,15 +120,11 @@ def experiment_tables() -> str:
 
 def probe_table() -> str:
     """What CGM is asked at test time: scripts/ae_conditioning.py's store, one row per probed trial."""
-    sys.path.insert(0, str(ROOT))
-    from cgm_lite.experiments import results as R
     return R.probe_markdown(json.loads(R.PROBE_FILE.read_text()))
 
 
 def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
     """The maze grids' success rates and scores (notebook 09 shows the same tables), and their compute."""
-    sys.path.insert(0, str(ROOT))
-    from cgm_lite.experiments import results as R
     out = []
     for name in specs:
         spec = R.load_spec(ROOT / "experiments" / f"{name}.toml")
@@ -132,5 +135,5 @@ def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
 
 
 if __name__ == "__main__":
-    print(dataset_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), probe_table(), maze_tables(), sep="\n\n")
+    print(dataset_table(), dataset_arrays_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), probe_table(), maze_tables(), sep="\n\n")
     sys.exit(0)

@@ -66,6 +66,19 @@ def test_the_probe_asks_the_labels_quantiles_and_reports_every_ask(run):
     assert r["sigma2_as_trained"] == preset("lesson", "cgm").predictor.sigma2  # what the fixture trained with
     assert all(np.isfinite(x["normalized_mean"]) and x["length_mean"] >= 1 for x in r["results"])
     assert mod.ConstantAdvantage(2.5).predict(np.zeros((3, 11))).tolist() == [2.5, 2.5, 2.5]
+    assert r["dataset_arrays"] == load_agent(folder / "checkpoint.pt").info["dataset_arrays"]
+    assert 0 < r["times"]["cpu_seconds"] and 0 < r["times"]["seconds"]
+
+
+def test_the_probe_refuses_other_arrays_than_the_run_trained_on(run):
+    """The same recipe, other arrays (as another kind of processor gives): no probe on data it did not see."""
+    folder, small = run
+    mod = load_script()
+    other = load_dataset("hopper-medium-replay", size=3000, progress=False)
+    other.rewards[0] = np.nextafter(other.rewards[0], np.float32(np.inf))
+    assert other.meta["fingerprint"] == small.meta["fingerprint"]
+    with pytest.raises(SystemExit, match="was trained on other arrays of hopper-medium-replay"):
+        mod.probe(folder, episodes=1, sigma2s=[], dataset=other)
 
 
 def test_bad_input_is_refused_before_anything_runs(tmp_path, capsys):

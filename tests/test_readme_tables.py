@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TABLES = ("dataset_table", "maze_dataset_table", "policy_table", "checkpoint_table", "experiment_tables",
+TABLES = ("dataset_table", "dataset_arrays_table", "maze_dataset_table", "policy_table", "checkpoint_table", "experiment_tables",
           "probe_table", "maze_tables")
 
 

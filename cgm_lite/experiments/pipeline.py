@@ -183,5 +183,5 @@ def load_agent(path: str | Path, env_id: str | None = None) -> Agent:
     context = cfg.model.context if algo_spec(extra["algo"]).batches == "windows" else 1
     return Agent(extra["algo"], model, normalizer, context, extra["env_id"], predictor=predictor,
                  target_return=extra.get("target_return"),
-                 info={k: extra[k] for k in ("dataset", "dataset_fingerprint", "preset") if k in extra}
+                 info={k: extra[k] for k in ("dataset", "dataset_fingerprint", "dataset_arrays", "preset") if k in extra}
                  | {"steps": state["step"]})
