@@ -1,5 +1,4 @@
 """scripts/ae_conditioning.py: the probe that asks a trained CGM for other advantages than c(s)."""
-import importlib.util
 import json
 from pathlib import Path
 
@@ -11,15 +10,13 @@ from cgm_lite.config import preset
 from cgm_lite.data import load_dataset
 from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, load_agent, train_agent
 
+from tests import scripts
+
 pytestmark = pytest.mark.usefixtures("one_thread")
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "ae_conditioning.py"
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("ae_conditioning", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return scripts.load_script("ae_conditioning")
 
 
 @pytest.fixture(scope="module")

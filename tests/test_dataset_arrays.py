@@ -1,18 +1,15 @@
 """scripts/dataset_arrays.py: what one recipe gives on this kind of processor."""
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "dataset_arrays.py"
+from tests import scripts
+
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("dataset_arrays", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return scripts.load_script("dataset_arrays")
 
 
 def rec(episodes, terminals, score, arrays, fingerprint="f1"):

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from cgm_lite.data import load_dataset, mazes
+from tests import scripts
 
 TOY = [[1, 1, 1, 1],
        [1, 0, 0, 1],
@@ -212,9 +213,7 @@ def test_draw_maze_draws_every_wall():
 def test_a_finished_maze_trial_is_shipped_with_its_card(tmp_path):
     """scripts/ship_checkpoint.py: a trial's final checkpoint and card into data/checkpoints/<ds>/<algo>/,
     refused while the result is missing, for another step, or over an existing one."""
-    import importlib.util
     import json
-    from pathlib import Path
 
     from cgm_lite.config import preset
     from cgm_lite.experiments import grid as G
@@ -225,10 +224,7 @@ def test_a_finished_maze_trial_is_shipped_with_its_card(tmp_path):
     ds = load_dataset("pointmaze-umaze", size=1200, cache_dir=tmp_path / "data", progress=False)
     train_agent(ds, "bc", preset("lesson", "bc").override({"train": {"steps": 5}}),
                 out_dir=tmp_path / "cache" / "m" / tid, progress=False)
-    script = Path(__file__).resolve().parents[1] / "scripts" / "ship_checkpoint.py"
-    mod = importlib.util.spec_from_file_location("ship_checkpoint", script)
-    ship = importlib.util.module_from_spec(mod)
-    mod.loader.exec_module(ship)
+    ship = scripts.load_script("ship_checkpoint")
     kw = dict(cache_root=tmp_path / "cache", results_root=tmp_path / "results", out_root=tmp_path / "ck")
     with pytest.raises(SystemExit, match="has no finished result"):
         ship.ship(spec_path, tid, **kw)

@@ -1,21 +1,19 @@
 """README's tables are the ones scripts/readme_tables.py makes from the committed cards and results stores:
 a trial, a card or a checkpoint committed without refreshing README fails here, and so does a number edited
 by hand in one of those tables."""
-import importlib.util
 from pathlib import Path
 
 import pytest
 
+from tests import scripts
+
 ROOT = Path(__file__).resolve().parents[1]
-TABLES = ("dataset_table", "dataset_arrays_table", "maze_dataset_table", "policy_table", "checkpoint_table", "experiment_tables",
-          "probe_table", "maze_tables")
+TABLES = ("dataset_table", "dataset_arrays_table", "maze_dataset_table", "policy_table", "checkpoint_table",
+          "experiment_tables", "probe_table", "maze_tables")
 
 
 def load_script():
-    spec = importlib.util.spec_from_file_location("readme_tables", ROOT / "scripts" / "readme_tables.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return scripts.load_script("readme_tables")
 
 
 @pytest.mark.parametrize("name", TABLES)
