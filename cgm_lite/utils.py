@@ -101,6 +101,24 @@ def cpu_description(cpuinfo: str | None = None) -> str:
     return f"{model}, {'bf16 units: ' + ' '.join(fast) if fast else 'no bf16 units'}"
 
 
+SIMD_FLAGS = ("avx512f", "avx512_bf16", "amx_bf16", "avx2", "fma")  # what picks numpy's, OpenBLAS's, torch's kernels
+
+
+def machine_kind(cpuinfo: str | None = None) -> str:
+    """This CPU for numerics: :func:`cpu_description` and the ``SIMD_FLAGS`` it has. Float32 code (matmuls,
+    tanh, training) takes other SIMD paths on another kind, so its last bits, and whatever grows from them
+    (MuJoCo rollouts, trained weights), can differ (README, "One recipe, other processors")."""
+    if cpuinfo is None:
+        try:
+            cpuinfo = Path("/proc/cpuinfo").read_text()
+        except OSError:
+            cpuinfo = ""
+    flags = set(next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines()
+                      if line.startswith("flags")), []))
+    simd = " ".join(f for f in SIMD_FLAGS if f in flags) or "no SIMD flags read"
+    return f"{cpu_description(cpuinfo or None)} ({simd})"
+
+
 def has_bf16_units(cpu: str) -> bool:
     """Whether a CPU, as :func:`cpu_description` words it, has bf16 matrix units."""
     return "bf16 units:" in cpu

@@ -36,7 +36,7 @@ from cgm_lite.config import RunConfig
 from cgm_lite.data import load_dataset
 from cgm_lite.data.normalizer import ObsNormalizer
 from cgm_lite.experiments import grid, results
-from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, EVAL_SEED, dataset_arrays_hash, load_agent
+from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, EVAL_SEED, dataset_arrays_hash, load_agent, made_on_other_data
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.experiments.train import load_checkpoint
 from cgm_lite.utils import cpu_description, write_result
@@ -92,11 +92,11 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
     ds = load_dataset(agent.info["dataset"], progress=False) if dataset is None else dataset
     if len(ds) != len(labels):
         raise SystemExit(f"{run_dir}: {len(labels)} labels but {agent.info['dataset']} has {len(ds)} transitions")
-    trained_on, here = agent.info.get("dataset_arrays"), dataset_arrays_hash(ds)
-    if trained_on is not None and trained_on != here:
-        raise SystemExit(f"{run_dir} was trained on other arrays of {agent.info['dataset']} ({trained_on}) than "
-                         f"this machine gives ({here}): the recipe is the same, the processor kind is not; probe "
-                         "it on a machine of the kind that trained it")
+    if why := made_on_other_data(run_dir, ds):
+        raise SystemExit(f"{run_dir} was trained on other data than {agent.info['dataset']} gives here ({why}): the "
+                         "recipe is the same, the processor kind is not; probe it on a machine of the kind that "
+                         "trained it")
+    here = dataset_arrays_hash(ds)
     c_of_s = agent.predictor
     refits, reproduced = refitted_predictors(run_dir, ds, labels, sigma2s) if sigma2s else ({}, None)
     asks = [("c(s)", c_of_s)] + [(f"label q{q:g}", ConstantAdvantage(np.quantile(labels, q))) for q in QUANTILES]

@@ -1,6 +1,5 @@
 """scripts/ae_conditioning.py: the probe that asks a trained CGM for other advantages than c(s)."""
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -74,7 +73,7 @@ def test_the_probe_refuses_other_arrays_than_the_run_trained_on(run):
     other = load_dataset("hopper-medium-replay", size=3000, progress=False)
     other.rewards[0] = np.nextafter(other.rewards[0], np.float32(np.inf))
     assert other.meta["fingerprint"] == small.meta["fingerprint"]
-    with pytest.raises(SystemExit, match="was trained on other arrays of hopper-medium-replay"):
+    with pytest.raises(SystemExit, match="was trained on other data than hopper-medium-replay gives here"):
         mod.probe(folder, episodes=1, sigma2s=[], dataset=other)
 
 

@@ -1,11 +1,9 @@
 """scripts/dataset_arrays.py: what one recipe gives on this kind of processor."""
 import json
-from pathlib import Path
 
 import pytest
 
 from tests import scripts
-
 
 
 def load_script():
@@ -35,8 +33,8 @@ def test_main_keeps_the_other_cpus_entries(tmp_path, monkeypatch, capsys):
     mod = load_script()
     out = tmp_path / "arrays.json"
     out.write_text(json.dumps({"another CPU": {"hopper-medium": rec(388, 361, 52.2, "aaa")}}))
-    monkeypatch.setattr(mod, "record", lambda name: rec(7, 1, 3.0, f"hash-of-{name}"))
-    monkeypatch.setattr(mod, "cpu_description", lambda: "this CPU")
+    monkeypatch.setattr(mod, "record", lambda name, cache_dir: rec(7, 1, 3.0, f"hash-of-{name}"))
+    monkeypatch.setattr(mod, "machine_kind", lambda: "this CPU")
     assert mod.main(["hopper-medium", "--out", str(out)]) == 0
     store = json.loads(out.read_text())
     assert store == {"another CPU": {"hopper-medium": rec(388, 361, 52.2, "aaa")},
@@ -52,9 +50,9 @@ def test_a_small_dataset_is_recorded_with_its_hash(monkeypatch):
     from cgm_lite.experiments.pipeline import dataset_arrays_hash
     mod = load_script()
     small = regenerated.load_dataset("hopper-medium-replay", size=3000, progress=False)
-    monkeypatch.setattr(mod, "load_dataset", lambda name, progress: small)
+    monkeypatch.setattr(mod, "load_dataset", lambda name, cache_dir, progress: small)
     r = mod.record("hopper-medium-replay")
-    assert r["arrays"] == dataset_arrays_hash(small) and r["transitions"] == 3000
+    assert r["arrays"] == dataset_arrays_hash(small) and r["transitions"] == 3000 and r["fresh"] is False
     assert r["episodes"] == small.summary()["episodes"] and r["fingerprint"] == small.meta["fingerprint"]
 
 

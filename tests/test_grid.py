@@ -10,7 +10,9 @@ from pathlib import Path
 
 import pytest
 
+from cgm_lite.data import load_dataset
 from cgm_lite.experiments import grid as G
+from cgm_lite.experiments.pipeline import dataset_arrays_hash
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "experiments" / "tiny.toml"
@@ -278,6 +280,31 @@ def test_unpark_keeps_an_unusable_cache_checkpoint_aside(tmp_path, capsys):
     assert f"kept as {aside}" in capsys.readouterr().out
 
 
+def test_a_trial_folder_made_on_other_data_is_kept_aside_and_the_trial_starts_again(tmp_path, capsys):
+    """As a parked trial from another kind of processor: the same recipe, other arrays. run_trial (what each
+    Ray worker calls) does not continue it: the folder is renamed, the trial trains from step 0 on this data."""
+    import torch
+
+    from cgm_lite.experiments.pipeline import train_agent
+    spec = G.spec_from_dict({"datasets": ["hopper-medium-replay"], "algos": ["bc"], "updates": 4, "eval_every": 4,
+                             "eval_episodes": 1, "dataset_size": 3000}, "t")
+    trial = G.trials(spec)[0]
+    here = load_dataset("hopper-medium-replay", size=3000, progress=False)
+    there = load_dataset("hopper-medium-replay", size=3000, progress=False)
+    there.observations[5, 0] += 1e-3
+    folder = tmp_path / "cache" / "t" / trial.id
+    train_agent(there, "bc", G.trial_config(spec, trial).override({"train": {"steps": 2}}), out_dir=folder,
+                progress=False, eval_every=2, eval_episodes=1)
+    (tmp_path / "results" / "t").mkdir(parents=True)
+    r = G.run_trial(spec.to_dict(), {"dataset": trial.dataset, "algo": "bc", "variant": "full", "seed": 0},
+                    str(tmp_path / "results" / "t"), str(tmp_path / "cache" / "t"))
+    aside = [p for p in (tmp_path / "cache" / "t").iterdir() if p.name.startswith(f"{trial.id}.other-data-")]
+    assert len(aside) == 1 and torch.load(aside[0] / "checkpoint.pt", weights_only=True)["step"] == 2
+    assert "not continued (its checkpoint was trained on arrays" in capsys.readouterr().out
+    assert r["updates"] == 4 and [p["step"] for p in r["curve"]] == [4]  # from 0, not on top of the 2 steps
+    assert r["dataset_arrays"] == dataset_arrays_hash(here) != dataset_arrays_hash(there)
+
+
 def test_grid_park_command_says_what_it_parked(tmp_path):
     s = G.load_spec(TINY)
     t = G.trials(s)[0]
@@ -353,7 +380,8 @@ def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
         assert r["updates"] == 50 and r["curve"][-1]["step"] == 50 and len(r["curve"]) == 1
         assert r["score"]["normalized_mean"] == r["curve"][-1]["normalized_mean"]
         assert set(r["versions"]) >= {"cgm_lite", "torch", "mujoco"} and len(r["dataset_fingerprint"]) == 12
-        assert len(r["dataset_arrays"]) == 12 and r["dataset_arrays"] != r["dataset_fingerprint"]
+        small = load_dataset(r["trial"]["dataset"], size=3000, progress=False)
+        assert r["dataset_arrays"] == dataset_arrays_hash(small) != r["dataset_fingerprint"]
     assert not ray_processes(before), "Ray processes left after the grid"
     # 3. the table
     res = subprocess.run([sys.executable, "-m", "cgm_lite", "results", str(TINY), "--results",

@@ -229,7 +229,7 @@ def test_dataset_arrays_hash_tells_apart_arrays_one_recipe_gave_on_two_machines(
 
     import pytest as _pytest
     from cgm_lite.config import preset
-    from cgm_lite.experiments.pipeline import dataset_arrays_hash, train_agent
+    from cgm_lite.experiments.pipeline import dataset_arrays_hash, made_on_other_data, train_agent
     from tests.toys import toy_dataset
     here, there = toy_dataset(200), toy_dataset(200)
     there.rewards[7] = np.nextafter(there.rewards[7], np.float32(np.inf))  # one last bit
@@ -240,8 +240,21 @@ def test_dataset_arrays_hash_tells_apart_arrays_one_recipe_gave_on_two_machines(
     assert dataset_arrays_hash(here) == by_hand != dataset_arrays_hash(there)
     cfg = preset("lesson", "bc").override({"train": {"steps": 4, "checkpoint_every": 2}})
     train_agent(here, "bc", cfg, out_dir=tmp_path, progress=False)
-    with _pytest.raises(ValueError, match=f"dataset_arrays: '{by_hand}' in the checkpoint"):
+    assert made_on_other_data(tmp_path, here) is None and made_on_other_data(tmp_path / "none", there) is None
+    assert f"trained on arrays {by_hand}, these are {dataset_arrays_hash(there)}" in made_on_other_data(tmp_path, there)
+    with _pytest.raises(ValueError, match="holds a run on other data than"):
         train_agent(there, "bc", cfg.override({"train": {"steps": 8}}), out_dir=tmp_path, progress=False)
+    # a checkpoint from before the hash was recorded: checked on its observation statistics
+    ckpt = tmp_path / "checkpoint.pt"
+    state = torch.load(ckpt, weights_only=True)
+    state["extra"].pop("dataset_arrays")
+    torch.save(state, ckpt)
+    assert made_on_other_data(tmp_path, there) is None  # other rewards, the same observations: not seen
+    moved = toy_dataset(200)
+    moved.meta = dict(moved.meta, fingerprint="recipe-abc")
+    moved.observations[7, 0] += 1e-3  # (a last-bit change in one of 200 states moves the mean below float32's grain)
+    assert "other observation statistics" in made_on_other_data(tmp_path, moved)
+    assert train_agent(here, "bc", cfg.override({"train": {"steps": 6}}), out_dir=tmp_path, progress=False).steps == 6
 
 
 def test_resume_refuses_another_dataset(tmp_path):
@@ -252,7 +265,8 @@ def test_resume_refuses_another_dataset(tmp_path):
     cfg = preset("lesson", "bc").override({"train": {"steps": 4, "checkpoint_every": 2}})
     train_agent(toy_dataset(200), "bc", cfg, out_dir=tmp_path, progress=False)
     other = toy_dataset(200, seed=1)
-    with _pytest.raises(ValueError, match="dataset_fingerprint"):
+    with _pytest.raises(ValueError, match="other data than toy gives here .its checkpoint was trained on another "
+                                          "dataset .fingerprint"):
         train_agent(other, "bc", cfg.override({"train": {"steps": 8}}), out_dir=tmp_path, progress=False)
 
 
@@ -285,5 +299,5 @@ def test_a_finished_advantage_stage_is_kept_and_reused(tmp_path, ds, monkeypatch
     assert len(calls) == 1
     torch.save(dict(first, key=first["key"] | {"dataset_arrays": "0123456789ab"}), tmp_path / pipeline.ADVANTAGE_FILE)
     (tmp_path / "checkpoint.pt").unlink()
-    with pytest.raises(ValueError, match=r"other settings \(dataset_arrays differ"):
+    with pytest.raises(ValueError, match=r"its advantage stage was made on arrays 0123456789ab"):
         pipeline.train_agent(ds, "cgm", cfg, out_dir=tmp_path, progress=False)

@@ -98,6 +98,17 @@ def test_table3_marks_our_best_and_the_published_best_apart(store, tmp_path):
     # hopper-medium: cgm 30.0 (2 seeds) < dt 50.0 (1 seed); published bc 60 > dt 50
     assert lines[2] == "| hopper-medium | 30.0 ± 10.0 (2/2) | **50.0 (1/2)** | **60.0** | 50.0 |"
     assert lines[3] == "| hopper-medium-replay | **3.0 (1/2)** | — | — | — |"
+    assert not any("†" in x for x in lines)
+    # seed 1 of hopper-medium cgm on recorded arrays, seed 0 without (an older result): two kinds of data
+    p = root / "s" / "hopper-medium__cgm__seed1.json"
+    p.write_text(json.dumps(json.loads(p.read_text()) | {"dataset_arrays": "abc", "cpu": "AMD EPYC"}))
+    assert R.data_kinds(R.load_results(spec, root))[("hopper-medium", "cgm")] == {"abc", "CPU not recorded"}
+    lines = R.table3_markdown(spec, root, pub).splitlines()
+    assert lines[2] == "| hopper-medium | 30.0 ± 10.0 (2/2) † | **50.0 (1/2)** | **60.0** | 50.0 |"
+    assert lines[-1].startswith("† its seeds trained on the arrays of more than one kind of processor")
+    p0 = root / "s" / "hopper-medium__cgm__seed0.json"
+    p0.write_text(json.dumps(json.loads(p0.read_text()) | {"dataset_arrays": "abc"}))  # the same arrays: one kind
+    assert "†" not in R.table3_markdown(spec, root, pub)
 
 
 def test_the_published_file_names_a_source_for_every_column():
@@ -203,8 +214,8 @@ def test_paired_scores_keeps_only_the_trials_both_grids_finished(store):
     p.write_text(json.dumps(json.loads(p.read_text()) | {"dataset_arrays": "a1"}))
     assert [r["same_data"] for r in R.paired_scores(spec, other, root)] == [False, True]
     r = json.loads(p.read_text())
-    p.write_text(json.dumps({k: v for k, v in r.items() if k != "dataset_arrays"}))  # older results: the recipe
-    assert [r["same_data"] for r in R.paired_scores(spec, other, root)] == [False, True]
+    p.write_text(json.dumps({k: v for k, v in r.items() if k != "dataset_arrays"}))  # older results: not known
+    assert [r["same_data"] for r in R.paired_scores(spec, other, root)] == [False, None]
     write(root / "s", "hopper-medium", "bc", 0, [3.0]), write(root / "o", "hopper-medium", "bc", 0, [3.5])
     d = {k: v for k, v in spec.to_dict().items() if k != "name"} | {"algos": ["cgm", "dt", "bc"]}
     with_bc = G.spec_from_dict(d, "s")

@@ -223,3 +223,9 @@ def test_cpu_description_names_the_model_and_the_bf16_units():
     assert utils.cpu_description(old) == "Intel(R) Xeon(R) Processor @ 2.00GHz, no bf16 units"
     assert "bf16" in utils.cpu_description()  # this machine's, from /proc/cpuinfo
     assert utils.has_bf16_units(utils.cpu_description(amx)) and not utils.has_bf16_units(utils.cpu_description(old))
+
+
+def test_the_machine_kind_names_the_model_and_the_simd_flags():
+    info = "model name\t: Some CPU @ 2GHz\nflags\t\t: fpu avx2 fma sse4_2 avx512f\n"
+    assert utils.machine_kind(info) == "Some CPU @ 2GHz, no bf16 units (avx512f avx2 fma)"
+    assert utils.machine_kind("model name\t: Old CPU\nflags\t: sse2\n") == "Old CPU, no bf16 units (no SIMD flags read)"

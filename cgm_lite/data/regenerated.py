@@ -3,7 +3,9 @@
 D4RL cannot be downloaded on our machines, so each dataset is a *recipe*: which behaviour-policy
 snapshots (``data/policies/<env>/``), how many transitions, sampled stochastically, with a seed.
 ``load_dataset(name)`` generates a dataset on first use (progress bar), stores it atomically in a cache
-folder that git ignores, and validates it on every load. Same name, size and seed -> same arrays.
+folder that git ignores, and validates it on every load. Same name, size and seed -> same arrays on the
+same kind of processor (another kind can give other arrays of one recipe: README, "One recipe, other
+processors"; ``cgm_lite.experiments.pipeline.dataset_arrays_hash`` tells them apart).
 
 Levels follow D4RL (Fu et al. 2020, "D4RL: datasets for deep data-driven RL"):
     random         the untrained actor (step 0 snapshot)

@@ -10,7 +10,8 @@ Each trial is :func:`cgm_lite.experiments.pipeline.train_agent` (the code of ``t
 Fig. 6/7. Its score is the last point of the curve ("last iteration", as CORL reports).
 
 One results store: ``data/results/<spec name>/`` (committed, small) holds ``spec.json`` and one JSON
-per trial (spec, seed, dataset fingerprint, library versions, curve, score, times); the checkpoints live
+per trial (spec, seed, dataset fingerprint and array hash, library versions, curve, score, times, CPU); the
+checkpoints live
 in ``cache/grid/<spec name>/`` (git-ignored). Resumable: running the same command again skips every trial
 with a readable result, and a trial that was cut off continues from its last checkpoint and ends with the
 weights and curve of an uninterrupted run (``train``'s exact resume). To continue on another machine (a
@@ -336,14 +337,20 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
     import torch
 
     from cgm_lite.data.regenerated import load_dataset
-    from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_arrays_hash, dataset_fingerprint, train_agent
+    from cgm_lite.experiments.pipeline import (EVAL_SEED, dataset_arrays_hash, dataset_fingerprint,
+                                               made_on_other_data, train_agent)
 
     torch.set_num_threads(1)
     spec, trial = GridSpec(**spec_dict), Trial(**trial)
     t0, c0 = time.time(), time.process_time()
     ds = load_dataset(trial.dataset, size=spec.dataset_size, seed=0, progress=False)
+    folder = Path(cache_dir) / trial.id
+    if why := made_on_other_data(folder, ds):  # e.g. parked on another kind of processor: start again here
+        aside = folder.with_name(f"{trial.id}.other-data-{time.strftime('%Y%m%d-%H%M%S')}")
+        folder.rename(aside)
+        print(f"[grid] {trial.id}: not continued ({why}); kept as {aside}, the trial starts again", flush=True)
     res = train_agent(ds, trial.algo, trial_config(spec, trial), seed=trial.seed,
-                      out_dir=Path(cache_dir) / trial.id, progress=False, eval_every=spec.eval_every,
+                      out_dir=folder, progress=False, eval_every=spec.eval_every,
                       eval_episodes=spec.eval_episodes)
     last = res.curve[-1]
     state = torch.load(res.checkpoint, map_location="cpu", weights_only=True)

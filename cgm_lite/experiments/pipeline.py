@@ -91,8 +91,8 @@ def dataset_arrays_hash(dataset) -> str:
 
     A regenerated dataset's recipe fingerprint names how it was made; the arrays it gives can still differ
     between kinds of processor (the behaviour policy's float32 matmuls and tanh take other SIMD paths, and
-    the MuJoCo rollouts amplify the last-bit differences: walker2d-medium has 272 episodes on the Xeons of
-    sessions 6-13, 281 on an AMD EPYC). Results and checkpoints record both."""
+    the MuJoCo rollouts amplify the last-bit differences: walker2d-medium has 272 episodes in its card, made
+    on the first sessions' CPUs, and 281 on an AMD EPYC). Results and checkpoints record both."""
     h = hashlib.sha256()
     for a in (dataset.observations, dataset.actions, dataset.rewards):
         h.update(np.ascontiguousarray(a).tobytes())
@@ -102,6 +102,35 @@ def dataset_arrays_hash(dataset) -> str:
 def dataset_fingerprint(dataset) -> str:
     """The recipe fingerprint of a regenerated dataset, else :func:`dataset_arrays_hash`."""
     return dataset.meta.get("fingerprint") or dataset_arrays_hash(dataset)
+
+
+def made_on_other_data(out_dir, dataset) -> str | None:
+    """Why the run in ``out_dir`` was trained on other data than ``dataset`` (the same recipe can give
+    other arrays on another kind of processor), or None: no run there, or one on these arrays.
+
+    The checkpoint's and the advantage stage's ``dataset_arrays`` (:func:`dataset_arrays_hash`) where they
+    record it; a checkpoint from before that (session 13 and earlier) is checked on its observation
+    statistics, which the same arrays reproduce exactly."""
+    out_dir = Path(out_dir)
+    here, fingerprint, reasons = dataset_arrays_hash(dataset), dataset_fingerprint(dataset), []
+    if (out_dir / "checkpoint.pt").exists():
+        extra = torch.load(out_dir / "checkpoint.pt", map_location="cpu", weights_only=True).get("extra") or {}
+        if extra.get("dataset_fingerprint", fingerprint) != fingerprint:
+            reasons.append(f"its checkpoint was trained on another dataset (fingerprint "
+                           f"{extra['dataset_fingerprint']}, this one {fingerprint})")
+        elif "dataset_arrays" in extra and extra["dataset_arrays"] != here:
+            reasons.append(f"its checkpoint was trained on arrays {extra['dataset_arrays']}, these are {here}: "
+                           "the same recipe, another kind of processor")
+        elif "dataset_arrays" not in extra and "normalizer" in extra:
+            now = ObsNormalizer.from_dataset(dataset).state_dict()
+            if any(not torch.allclose(extra["normalizer"][k], now[k], rtol=1e-6, atol=1e-7) for k in now):
+                reasons.append("its checkpoint (no array hash recorded) has other observation statistics than "
+                               "these arrays")
+    if (out_dir / ADVANTAGE_FILE).exists():
+        key = torch.load(out_dir / ADVANTAGE_FILE, map_location="cpu", weights_only=True).get("key") or {}
+        if key.get("dataset_arrays", here) != here:
+            reasons.append(f"its advantage stage was made on arrays {key['dataset_arrays']}, these are {here}")
+    return "; ".join(reasons) or None
 
 
 def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
@@ -121,6 +150,9 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
     check_arg("eval_episodes", eval_episodes, integer=True, lo=1)
     if spec.conditioning == "rtg" and dataset.env_id not in TARGET_RETURN:
         raise ValueError(f"dataset env {dataset.env_id!r} has no target return; known: {sorted(TARGET_RETURN)}")
+    if out_dir is not None and (why := made_on_other_data(out_dir, dataset)):
+        raise ValueError(f"{out_dir} holds a run on other data than {dataset.name} gives here ({why}): resume it "
+                         "on its own data or choose another out_dir (nothing is overwritten)")
     normalizer = ObsNormalizer.from_dataset(dataset)  # one set of statistics for V, c(s) and the policy
     extra = {"algo": algo, "env_id": dataset.env_id, "dataset": dataset.name,
              "dataset_fingerprint": dataset_fingerprint(dataset), "dataset_arrays": dataset_arrays_hash(dataset),

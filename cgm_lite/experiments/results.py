@@ -102,7 +102,10 @@ def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_R
     ``a``'s grid order, {"id", "dataset", "column", "seed", "a", "b", "settings", "same_data"}: "a" / "b"
     the last-point normalised score in each grid; "settings" the config fields in which the two trials
     differ (["train.bf16"]; empty where the grids' recipes agree for that algorithm, e.g. BC and IQL,
-    which train in fp32 in both); "same_data" whether both recorded the same dataset fingerprint.
+    which train in fp32 in both); "same_data": True where both recorded the same recipe fingerprint and the
+    same ``dataset_arrays``, False where the recipe or the arrays differ, None where the recipe is the same
+    but one of them recorded no array hash (results from before session 14: one recipe can give other arrays
+    on another kind of processor, so "the same data" is then not known).
     Grids that differ in anything but their name, overrides and size (updates, evaluation, preset,
     dataset size) are refused: their scores are not a pair."""
     da, db = a.to_dict(), b.to_dict()
@@ -123,7 +126,7 @@ def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_R
         rows.append({"id": tid, "dataset": t.dataset, "column": t.column, "seed": t.seed,
                      "a": r["score"]["normalized_mean"], "b": rb[tid]["score"]["normalized_mean"],
                      "settings": _differences(trial_config(a, t).to_dict(), trial_config(b, t).to_dict()),
-                     "same_data": fa is not None and fa == fb and (xa is None or xb is None or xa == xb)})
+                     "same_data": (fa is not None and fa == fb) and (None if xa is None or xb is None else xa == xb)})
     return rows
 
 
@@ -152,8 +155,10 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
                     published_path: str | Path = PUBLISHED_FILE) -> str:
     """The Table 3 analogue: our columns (mean +- std over seeds, the value alone for one; done/planned)
     and the published ones, the best of ours and the best published in each row in bold (marked
-    separately: two different datasets and scales)."""
+    separately: two different datasets and scales). A cell whose seeds trained on arrays of more than one
+    kind (:func:`data_kinds`) is marked with a dagger, explained under the table."""
     cells, pub = cell_scores(spec, results_root), published(published_path)
+    mixed = {cell for cell, kinds in data_kinds(load_results(spec, results_root)).items() if len(kinds) > 1}
     ours = list(dict.fromkeys(c for _, c in cells))
     theirs = list(pub["sources"])
     head = ([f"ours: {c}" for c in ours] + [f"published: {c}" for c in theirs])
@@ -167,13 +172,29 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
         for c in ours:
             done = cells[(ds, c)]
             text = "—" if not done else f"{mean_pm_std(done, '{:.1f}')} ({len(done)}/{len(spec.seeds)})"
-            cell.append(f"**{text}**" if c in best_ours else text)
+            cell.append((f"**{text}**" if c in best_ours else text) + (" †" if (ds, c) in mixed else ""))
         for c in theirs:
             v = row_pub.get(c)
             text = "—" if v is None else f"{v:.1f}"
             cell.append(f"**{text}**" if c in best_pub else text)
         lines.append(f"| {ds} | " + " | ".join(cell) + " |")
+    if mixed:
+        lines.append("\n† its seeds trained on the arrays of more than one kind of processor: one recipe, slightly "
+                     "different data (README, \"One recipe, other processors\")")
     return "\n".join(lines) + "\n"
+
+
+def data_kinds(results: dict[str, dict]) -> dict[tuple[str, str], set[str]]:
+    """{(dataset, column): the kinds of data its finished seeds trained on}: the ``dataset_arrays`` hash where
+    a result records it, else the CPU it ran on (results before session 14; "CPU not recorded" before
+    session 6). One recipe gives other arrays on another kind of processor, so two kinds in a cell mean
+    its mean +- std mixes slightly different datasets."""
+    kinds: dict[tuple[str, str], set[str]] = {}
+    for r in results.values():
+        t = Trial(**r["trial"])
+        kinds.setdefault((t.dataset, t.column), set()).add(
+            r.get("dataset_arrays") or f"CPU {r.get('cpu', 'not recorded')}")
+    return kinds
 
 
 def success_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str:
