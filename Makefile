@@ -22,9 +22,10 @@ dashboard: setup
 test: setup
 	$(PY) -m pytest tests notebooks --nbval --nbval-current-env --nbval-sanitize-with nbval_sanitize.cfg --nbval-cell-timeout=600 $(PYTEST_ARGS)
 
-# Re-execute every notebook in place (what you commit; CI repeats this run under nbval).
+# Re-execute every notebook in place (what you commit; CI repeats this run under nbval), and record the kind of
+# CPU the outputs were made on (cells marked "# OUTPUT_DEPENDS_ON_CPU" are compared only on that kind).
 notebooks: setup
-	cd notebooks && for nb in [0-9]*.ipynb dashboard.ipynb; do echo "== $$nb"; ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace --ExecutePreprocessor.timeout=600 "$$nb" || exit 1; done
+	cd notebooks && for nb in [0-9]*.ipynb dashboard.ipynb; do echo "== $$nb"; ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace --ExecutePreprocessor.timeout=600 "$$nb" || exit 1; ../$(PY) ../scripts/stamp_notebooks.py "$$nb" || exit 1; done
 
 # The student edition: solutions (nbgrader markers) replaced by nbgrader's stub, outputs cleared.
 student: setup
