@@ -18,7 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "scripts"))
 from cgm_lite.data import regenerated as data  # noqa: E402
-from cgm_lite.utils import atomic_write_json  # noqa: E402
+from cgm_lite.experiments.pipeline import dataset_arrays_hash  # noqa: E402
+from cgm_lite.utils import atomic_write_json, machine_kind  # noqa: E402
 from readme_tables import dataset_table, maze_dataset_table  # noqa: E402
 
 MAZES = ("pointmaze", "antmaze")
@@ -31,7 +32,8 @@ def maze_card(name: str) -> dict:
     keep = ("controller_goals_reached", "goals_reached", "flips", "goals", "test_start_cell", "test_goal_cell")
     return {k: s[k] for k in ("transitions", "episodes", "return_mean", "return_std")} | {
         "episodes_with_reward": int((rets > 0).sum()), "share_with_reward": float((rets > 0).mean()),
-        "fingerprint": ds.meta["fingerprint"], "recipe": ds.meta["segments"]} | {
+        "fingerprint": ds.meta["fingerprint"], "arrays": dataset_arrays_hash(ds), "cpu": machine_kind(),
+        "recipe": ds.meta["segments"]} | {
         k: ds.meta[k] for k in keep if k in ds.meta} | {"seconds_to_load_or_generate": round(time.time() - t, 1)}
 
 
@@ -61,7 +63,8 @@ def main(argv=None) -> int:
             s = ds.summary()
             cards[name] = {k: s[k] for k in ("transitions", "episodes", "terminals", "timeouts", "return_mean",
                                              "return_std", "normalized_mean", "normalized_std")} | {
-                "fingerprint": ds.meta["fingerprint"], "recipe": ds.meta["segments"],
+                "fingerprint": ds.meta["fingerprint"], "arrays": dataset_arrays_hash(ds), "cpu": machine_kind(),
+                "recipe": ds.meta["segments"],
                 "medium_in_band": table["medium_in_band"], "expert_reaches_aim": table["expert_reaches_aim"],
                 "seconds_to_load_or_generate": round(time.time() - t, 1)}
             print(name, cards[name]["normalized_mean"], flush=True)

@@ -42,6 +42,7 @@ def ship(spec_path: Path, trial_id: str, cache_root: Path = CACHE_ROOT, results_
     tmp.replace(dest / "checkpoint.pt")
     last = result["curve"][-1]
     card = {"algo": t["algo"], "dataset": t["dataset"], "dataset_fingerprint": result["dataset_fingerprint"],
+            "dataset_arrays": result.get("dataset_arrays"),
             "preset": result["spec"]["preset"], "updates": result["updates"], "seed": t["seed"],
             "source": f"grid trial {spec.name}/{trial_id} ({spec_path.name})",
             "evaluation": {"episodes": result["spec"]["eval_episodes"], "seed": result["eval_seed"]} | {

@@ -37,6 +37,7 @@ from cgm_lite.advantage.gae import relabel  # noqa: E402
 from cgm_lite.advantage.value import fit_value  # noqa: E402
 from cgm_lite.config import preset  # noqa: E402
 from cgm_lite.data import load_dataset, mazes  # noqa: E402
+from cgm_lite.experiments.pipeline import dataset_arrays_hash  # noqa: E402
 from cgm_lite.experiments.rollout import make_env  # noqa: E402
 from cgm_lite.utils import write_result  # noqa: E402
 
@@ -54,15 +55,19 @@ def move_kinds(ds, env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return cos, mazes.distances_to_goal(maze, xy, env.goal_cell), in_start
 
 
-def previous_runs(out: Path, dataset: str, fingerprint: str) -> list[dict]:
+def previous_runs(out: Path, dataset: str, fingerprint: str, arrays: str) -> list[dict]:
     """The runs an earlier call wrote to ``out`` for the same dataset (kept and skipped: the fits are
-    deterministic for their settings and seed 0); refuses a file made from other data rather than mix."""
+    deterministic for their settings and seed 0); refuses a file made from other data rather than mix: another
+    dataset or recipe, or (where the file records them) other arrays of the recipe, as another kind of
+    processor gives."""
     if not out.exists():
         return []
     old = json.loads(out.read_text())
-    if (old.get("dataset"), old.get("dataset_fingerprint")) != (dataset, fingerprint):
-        raise SystemExit(f"{out} holds runs on {old.get('dataset')} ({old.get('dataset_fingerprint')}), not on "
-                         f"{dataset} ({fingerprint}): pass another --out, or move that file away")
+    if (old.get("dataset"), old.get("dataset_fingerprint"), old.get("dataset_arrays", arrays)) != (
+            dataset, fingerprint, arrays):
+        raise SystemExit(f"{out} holds runs on {old.get('dataset')} ({old.get('dataset_fingerprint')}, arrays "
+                         f"{old.get('dataset_arrays', 'not recorded')}), not on {dataset} ({fingerprint}, arrays "
+                         f"{arrays}): pass another --out, or move that file away")
     return list(old["runs"])
 
 
@@ -84,7 +89,7 @@ def main(argv=None) -> int:
     d_start = int(dist[in_start][0])
     regions = (("maze", np.ones(len(ds), bool)), ("start_cell", in_start),
                ("far", dist >= d_start - 5))  # far: the start's distance and the 5 cells before it
-    runs = previous_runs(args.out, args.dataset, ds.meta["fingerprint"])
+    runs = previous_runs(args.out, args.dataset, ds.meta["fingerprint"], dataset_arrays_hash(ds))
     base = preset("lesson", "cgm")  # what a run written before the sigma / gamma / lam keys used
     done = {(r.get("sigma", base.value.sigma), r.get("gamma", base.value.gamma), r["value_steps"],
              r.get("lam", base.gae.lam)) for r in runs}
@@ -122,6 +127,7 @@ def main(argv=None) -> int:
                                         "length of the value stage and GAE's lambda on a sparse-reward maze "
                                         "(scripts/value_reach.py)",
                                 "dataset": args.dataset, "dataset_fingerprint": ds.meta["fingerprint"],
+                                "dataset_arrays": dataset_arrays_hash(ds),
                                 "preset": "lesson", "seed": 0, "start_cell_bfs_distance": d_start, "runs": runs})
     return 0
 
