@@ -10,8 +10,9 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))  # run as a script from anywhere: the repository's cgm_lite
-sys.path.insert(0, str(ROOT / "scripts"))
+for _p in (str(ROOT), str(ROOT / "scripts")):  # run as a script from anywhere: this repository's code
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
 from cgm_lite.experiments import results as R  # noqa: E402
 from dataset_arrays import CARDS, OUT as ARRAYS_FILE, comparison_markdown  # noqa: E402
 
