@@ -3,7 +3,7 @@ import json
 from pathlib import Path
 
 from cgm_lite.utils import machine_kind
-from tests.nbval_cpu import made_on, relax
+from tests.nbval_cpu import made_on, marked, relax
 
 HERE = machine_kind()
 
@@ -21,8 +21,13 @@ def pytest_collection_modifyitems(config, items):
 
 
 def pytest_report_header(config):
-    made = sorted({made_on(json.loads(p.read_text()).get("metadata", {})) or "not recorded"
-                   for p in Path(__file__).parent.glob("notebooks/*.ipynb")})
-    same = made == [HERE]
-    return (f"nbval: this machine is {HERE!r}; the notebooks' outputs were made on {made}"
-            + ("" if same else ": cells marked '# OUTPUT_DEPENDS_ON_CPU' run without comparing their output"))
+    compared, relaxed = 0, 0
+    for path in Path(__file__).parent.glob("notebooks/*.ipynb"):
+        nb = json.loads(path.read_text())
+        n = sum(marked("".join(c["source"])) for c in nb["cells"] if c["cell_type"] == "code")
+        if made_on(nb.get("metadata", {})) == HERE:
+            compared += n
+        else:
+            relaxed += n
+    return (f"nbval: this machine is {HERE!r}; of the cells marked '# OUTPUT_DEPENDS_ON_CPU', {compared} are "
+            f"compared (outputs made on this kind), {relaxed} run without comparing (made on another kind)")
