@@ -84,20 +84,28 @@ def atomic_write_json(path: str | Path, obj) -> None:
     atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode())
 
 
+def _read_cpuinfo() -> str | None:
+    try:
+        return Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return None
+
+
+def _cpu_flags(cpuinfo: str) -> set[str]:
+    """The flags of the first CPU listed in the text of /proc/cpuinfo."""
+    return set(next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines()
+                     if line.startswith("flags")), []))
+
+
 def cpu_description(cpuinfo: str | None = None) -> str:
     """The CPU's model name and whether it has bf16 matrix units (AMX or AVX512-BF16): bf16 autocast is
     ~1.25x faster than fp32 with them and several times slower without (measured, README), so every
     timing says which kind of machine it came from. ``cpuinfo``: the text of /proc/cpuinfo (read if None)."""
-    if cpuinfo is None:
-        try:
-            cpuinfo = Path("/proc/cpuinfo").read_text()
-        except OSError:
-            return platform.processor() or "unknown CPU"
+    if cpuinfo is None and (cpuinfo := _read_cpuinfo()) is None:
+        return platform.processor() or "unknown CPU"
     model = next((line.split(":", 1)[1].strip() for line in cpuinfo.splitlines()
                   if line.startswith("model name")), platform.processor() or "unknown CPU")
-    flags = set(next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines()
-                      if line.startswith("flags")), []))
-    fast = sorted(f for f in flags if f in ("amx_bf16", "avx512_bf16"))
+    fast = sorted(f for f in _cpu_flags(cpuinfo) if f in ("amx_bf16", "avx512_bf16"))
     return f"{model}, {'bf16 units: ' + ' '.join(fast) if fast else 'no bf16 units'}"
 
 
@@ -109,13 +117,8 @@ def machine_kind(cpuinfo: str | None = None) -> str:
     tanh, training) takes other SIMD paths on another kind, so its last bits, and whatever grows from them
     (MuJoCo rollouts, trained weights), can differ (README, "One recipe, other processors")."""
     if cpuinfo is None:
-        try:
-            cpuinfo = Path("/proc/cpuinfo").read_text()
-        except OSError:
-            cpuinfo = ""
-    flags = set(next((line.split(":", 1)[1].split() for line in cpuinfo.splitlines()
-                      if line.startswith("flags")), []))
-    simd = " ".join(f for f in SIMD_FLAGS if f in flags) or "no SIMD flags read"
+        cpuinfo = _read_cpuinfo() or ""
+    simd = " ".join(f for f in SIMD_FLAGS if f in _cpu_flags(cpuinfo)) or "no SIMD flags read"
     return f"{cpu_description(cpuinfo or None)} ({simd})"
 
 
