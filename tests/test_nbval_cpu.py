@@ -42,6 +42,7 @@ def test_stamp_writes_the_machine_kind_and_keeps_the_rest(tmp_path, monkeypatch)
     assert mod.main([str(path)]) == 0
     after = json.loads(path.read_text())
     assert after["metadata"][STAMP] == {"outputs_made_on": "CPU Z (avx2 fma)"}
+    assert made_on(after["metadata"]) == "CPU Z (avx2 fma)"  # what the script writes is what nbval reads
     assert {k: v for k, v in after["metadata"].items() if k != STAMP} == before["metadata"]
     assert after["cells"] == before["cells"]
 
