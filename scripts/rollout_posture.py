@@ -2,11 +2,12 @@
 
 A normalised score of 2 can be a cheetah that stands still or one that tilts and shuffles; the number alone
 does not say which. This script replays a finished trial's evaluation episodes (reset seeds 100+, the
-grid's) and summarises the MuJoCo root of the body in each: the distance it travelled, and its mean height
-and pitch after the first ``SETTLE`` steps. The same three numbers are computed for the dataset's own
-episodes, from their observations (Gymnasium's hopper, halfcheetah and walker2d observe qpos[1:] then qvel:
-height, pitch, ..., and the forward velocity at index nq - 1, whose sum times the env's dt is the
-distance). Results go to data/results/rollout_posture.json, one entry per trial and reset seed.
+grid's) and summarises the MuJoCo root of the body in each: the distance it travelled, its mean height and
+pitch after the first ``SETTLE`` steps, and how many episodes stood still. The same numbers are computed
+for the dataset's own episodes, from their observations (Gymnasium's hopper, halfcheetah and walker2d
+observe qpos[1:] then qvel: height, pitch, ..., and the forward velocity at index nq - 1, whose sum times
+the env's dt is the distance). Results go to data/results/rollout_posture.json, one entry per trial and
+reset seed.
 
     python scripts/rollout_posture.py RUN_DIR [RUN_DIR ...] [--episodes 10] [--eval-seed 100]
 
@@ -28,19 +29,20 @@ from cgm_lite.utils import write_result
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "data" / "results" / "rollout_posture.json"
 SETTLE = 100  # steps left out of the mean height and pitch (the start pose says nothing of the gait)
+STILL = 1.0  # metres: an episode whose body travels less than this stood still
 BODIES = ("Hopper", "HalfCheetah", "Walker2d")
 
 
 def summarise(distance: np.ndarray, height: list[np.ndarray], pitch: list[np.ndarray], lengths) -> dict:
     """Means over episodes: distance; height and pitch averaged over each episode's steps after SETTLE
-    (all steps of an episode shorter than that)."""
+    (all steps of an episode shorter than that); and how many episodes travelled less than STILL metres."""
     def after(x):
         return x[SETTLE:] if len(x) > SETTLE else x
     return {"episodes": len(distance), "distance_mean": round(float(np.mean(distance)), 3),
             "distance_min": round(float(np.min(distance)), 3), "distance_max": round(float(np.max(distance)), 3),
             "height_mean": round(float(np.mean([after(h).mean() for h in height])), 4),
             "pitch_mean": round(float(np.mean([after(p).mean() for p in pitch])), 4),
-            "length_mean": round(float(np.mean(lengths)), 1)}
+            "still": int(np.sum(np.abs(distance) < STILL)), "length_mean": round(float(np.mean(lengths)), 1)}
 
 
 def rollout_posture(qpos: list[np.ndarray]) -> dict:

@@ -25,6 +25,7 @@ def test_rollout_posture_by_hand(mod):
     assert got["episodes"] == 2
     assert got["distance_mean"] == pytest.approx((3.0 - 2.0) / 2)
     assert (got["distance_min"], got["distance_max"]) == (-2.0, 3.0)
+    assert got["still"] == 0 and mod.rollout_posture([q2[:2], q1])["still"] == 1  # 0 m stood still, 3 m did not
     assert got["height_mean"] == pytest.approx((0.7 + 0.3) / 2)
     assert got["pitch_mean"] == pytest.approx((0.2 - 0.4) / 2)
     assert got["length_mean"] == pytest.approx((settle + 10 + 4) / 2)
