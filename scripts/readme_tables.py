@@ -15,7 +15,6 @@ for _p in (str(ROOT), str(ROOT / "scripts")):  # run as a script from anywhere: 
         sys.path.insert(0, _p)
 from cgm_lite.experiments import results as R  # noqa: E402
 from dataset_arrays import CARDS, OUT as ARRAYS_FILE, comparison_markdown  # noqa: E402
-from rollout_posture import OUT as POSTURE_FILE  # noqa: E402
 
 # D4RL's sizes (Fu et al. 2020: 1M steps per level, medium-expert = both). We do not have the return
 # statistics or the medium-replay sizes of its files, so the table does not quote them.
@@ -127,22 +126,7 @@ def probe_table() -> str:
 
 def posture_table() -> str:
     """Where the bodies of trained agents go (scripts/rollout_posture.py's store), beside the data's episodes."""
-    store = json.loads(POSTURE_FILE.read_text())
-    rows = ["| trial or data | reset seeds | score | distance (m): mean (min - max) | stood still | pitch (rad) | "
-            "height |", "|---|---|---|---|---|---|---|"]
-
-    def m(x):  # metres to 0.1, without a "-0.0"
-        return f"{x:.1f}".replace("-0.0", "0.0")
-
-    def row(name, seeds, score, p):
-        return (f"| {name} | {seeds} | {score} | {m(p['distance_mean'])} ({m(p['distance_min'])} - "
-                f"{m(p['distance_max'])}) | {p['still']} of {p['episodes']} | {p['pitch_mean']:.2f} | "
-                f"{p['height_mean']:.3f} |")
-    for name in sorted({r["dataset"] for r in store["runs"]}):
-        rows.append(row(f"{name}: the data's own episodes", "—", "—", store["data"][name]))
-        for r in (r for r in store["runs"] if r["dataset"] == name):
-            rows.append(row(f"{r['grid']}/{r['run']}", f"{r['eval_seed']}+", f"{r['normalized_mean']:.1f}", r))
-    return "\n".join(rows)
+    return R.posture_markdown(json.loads(R.POSTURE_FILE.read_text()))
 
 
 def maze_tables(specs=("mazes", "mazes_sigma")) -> str:

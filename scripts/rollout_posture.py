@@ -1,75 +1,70 @@
-"""What does a low score look like? How far a trained agent's body goes, how high and how tilted, beside the data.
+"""What does a low score look like? How far a trained agent's body goes and how it is pitched, beside the data.
 
-A normalised score of 2 can be a cheetah that stands still or one that tilts and shuffles; the number alone
-does not say which. This script replays a finished trial's evaluation episodes (reset seeds 100+, the
-grid's) and summarises the MuJoCo root of the body in each: the distance it travelled, its mean height and
-pitch after the first ``SETTLE`` steps, and how many episodes stood still. The same numbers are computed
-for the dataset's own episodes, from their observations (Gymnasium's hopper, halfcheetah and walker2d
-observe qpos[1:] then qvel: height, pitch, ..., and the forward velocity at index nq - 1, whose sum times
-the env's dt is the distance). Results go to data/results/rollout_posture.json, one entry per trial and
-reset seed.
+A normalised score of 2 can be a cheetah that stands still or one that tips over; the number alone does not
+say which. This script replays a finished trial's evaluation episodes (reset seeds 100+, the grid's) and
+summarises the MuJoCo root of the body in each (hopper, halfcheetah, walker2d: qpos[0] forward position,
+qpos[1] the root's z, qpos[2] its pitch): the distance travelled, the mean pitch and root z after the first
+``SETTLE`` steps, and which episodes stood still or went on their back. The same numbers for the dataset's own episodes come from
+its stored qpos (D4RL's ``infos/qpos``, the state before each step). Results go to
+:data:`cgm_lite.experiments.results.POSTURE_FILE` (data/results/rollout_posture.json), one entry per trial,
+reset seed and episode count, each with its CPU, arrays, command and time; ``results.posture_markdown``
+tabulates them.
 
     python scripts/rollout_posture.py RUN_DIR [RUN_DIR ...] [--episodes 10] [--eval-seed 100]
 
 RUN_DIR: a trial folder holding checkpoint.pt (e.g. cache/grid/table3/halfcheetah-medium-replay__bc__seed0).
+Pitch: MuJoCo's rotation about the y axis, positive turning the front (+x) down; the joint has no limit, so
+a body on its back reads about +-pi. Root z: halfcheetah's is the change from its start height (0.7 m);
+hopper's and walker2d's are the height itself (1.25 m at the start).
 """
 from __future__ import annotations
 
 import argparse
 import json
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
 
 from cgm_lite.data import load_dataset
-from cgm_lite.experiments.pipeline import EVAL_SEED, load_agent, made_on_other_data
-from cgm_lite.experiments.rollout import evaluate, make_env
-from cgm_lite.utils import write_result
+from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_arrays_hash, load_agent, made_on_other_data
+from cgm_lite.experiments.results import POSTURE_FILE
+from cgm_lite.experiments.rollout import evaluate
+from cgm_lite.utils import atomic_write_json, cpu_description
 
-ROOT = Path(__file__).resolve().parents[1]
-OUT = ROOT / "data" / "results" / "rollout_posture.json"
-SETTLE = 100  # steps left out of the mean height and pitch (the start pose says nothing of the gait)
+SETTLE = 100  # steps left out of the mean root z and pitch (the start pose says nothing of the gait)
 STILL = 1.0  # metres: an episode whose body travels less than this stood still
+ON_BACK = np.pi / 2  # rad: an episode whose mean pitch after SETTLE is beyond this (either way) went on its back
 BODIES = ("Hopper", "HalfCheetah", "Walker2d")
 
 
-def summarise(distance: np.ndarray, height: list[np.ndarray], pitch: list[np.ndarray], lengths) -> dict:
-    """Means over episodes: distance; height and pitch averaged over each episode's steps after SETTLE
-    (all steps of an episode shorter than that); and how many episodes travelled less than STILL metres."""
+def posture(qpos: list[np.ndarray]) -> dict:
+    """From the qpos of each episode (steps x nq; x = qpos[:, 0], root z qpos[:, 1], pitch qpos[:, 2]): per
+    episode the distance (last x - first x), and the mean root z and pitch over its steps after SETTLE (all
+    of them in an episode that short); over episodes their means, how many stood still (|distance| < STILL)
+    and how many went on their back (|mean pitch| > ON_BACK)."""
     def after(x):
         return x[SETTLE:] if len(x) > SETTLE else x
-    return {"episodes": len(distance), "distance_mean": round(float(np.mean(distance)), 3),
-            "distance_min": round(float(np.min(distance)), 3), "distance_max": round(float(np.max(distance)), 3),
-            "height_mean": round(float(np.mean([after(h).mean() for h in height])), 4),
-            "pitch_mean": round(float(np.mean([after(p).mean() for p in pitch])), 4),
-            "still": int(np.sum(np.abs(distance) < STILL)), "length_mean": round(float(np.mean(lengths)), 1)}
+    dist = np.array([q[-1, 0] - q[0, 0] for q in qpos])
+    pitch = np.array([after(q[:, 2]).mean() for q in qpos])
+    z = np.array([after(q[:, 1]).mean() for q in qpos])
+    return {"episodes": len(qpos), "distance_mean": round(float(dist.mean()), 3),
+            "distance_min": round(float(dist.min()), 3), "distance_max": round(float(dist.max()), 3),
+            "still": int(np.sum(np.abs(dist) < STILL)), "on_back": int(np.sum(np.abs(pitch) > ON_BACK)),
+            "pitch_mean": round(float(pitch.mean()), 4),
+            "pitch_min": round(float(pitch.min()), 4), "pitch_max": round(float(pitch.max()), 4),
+            "rootz_mean": round(float(z.mean()), 4),
+            "per_episode": {"distance": [round(float(d), 2) for d in dist],
+                            "pitch": [round(float(p), 3) for p in pitch],
+                            "steps": [int(len(q)) for q in qpos]}}
 
 
-def rollout_posture(qpos: list[np.ndarray]) -> dict:
-    """From the recorded qpos of each episode (steps x nq): x = qpos[:, 0], height qpos[:, 1], pitch
-    qpos[:, 2]. Distance = last x - first x."""
-    return summarise(np.array([q[-1, 0] - q[0, 0] for q in qpos]), [q[:, 1] for q in qpos],
-                     [q[:, 2] for q in qpos], [len(q) - 1 for q in qpos])
-
-
-def data_posture(observations: np.ndarray, slices: list[slice], nq: int, dt: float) -> dict:
-    """The same numbers from observations qpos[1:] + qvel: height obs[:, 0], pitch obs[:, 1], and distance
-    the sum of the forward velocity obs[:, nq - 1] times dt over the episode."""
-    eps = [observations[s] for s in slices]
-    return summarise(np.array([o[:, nq - 1].sum() * dt for o in eps]), [o[:, 0] for o in eps],
-                     [o[:, 1] for o in eps], [len(o) for o in eps])
-
-
-def body_of(env_id: str) -> tuple[int, float]:
-    """nq and dt of a hopper, halfcheetah or walker2d env; a clear error for any other."""
+def check_body(env_id: str) -> None:
+    """A clear error for an env whose root is not (x, z, pitch)."""
     if not env_id.startswith(BODIES):
-        raise SystemExit(f"{env_id}: the posture is read for {', '.join(BODIES)} only (their root is x, height, "
+        raise SystemExit(f"{env_id}: the posture is read for {', '.join(BODIES)} only (their root is x, z, "
                          "pitch); a maze agent's path is drawn by notebook 09 instead")
-    env = make_env(env_id)
-    try:
-        return int(env.unwrapped.model.nq), float(env.unwrapped.dt)
-    finally:
-        env.close()
 
 
 def main(argv=None) -> int:
@@ -77,7 +72,7 @@ def main(argv=None) -> int:
     ap.add_argument("run_dirs", nargs="+", type=Path)
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--eval-seed", type=int, default=EVAL_SEED)
-    ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--out", type=Path, default=POSTURE_FILE)
     args = ap.parse_args(argv)
     if args.episodes < 1:
         ap.error(f"--episodes must be >= 1 (got {args.episodes})")
@@ -86,25 +81,36 @@ def main(argv=None) -> int:
         ap.error(f"no checkpoint.pt in {', '.join(missing)}: pass trial folders (e.g. cache/grid/table3/...)")
     store = json.loads(args.out.read_text()) if args.out.exists() else {"runs": [], "data": {}}
     for d in args.run_dirs:
-        key = {"grid": d.resolve().parent.name, "run": d.name, "eval_seed": args.eval_seed}
-        if any({k: r[k] for k in key} == key for r in store["runs"]):
-            print(f"{d} (reset seeds from {args.eval_seed}): already in {args.out}", flush=True)
+        key = {"grid": d.resolve().parent.name, "run": d.name, "eval_seed": args.eval_seed, "episodes": args.episodes}
+        if any({k: r.get(k) for k in key} == key for r in store["runs"]):
+            print(f"{d} ({args.episodes} episodes from reset seed {args.eval_seed}): already in {args.out}", flush=True)
             continue
+        t0, c0 = time.time(), time.process_time()
         agent = load_agent(d / "checkpoint.pt")
-        nq, dt = body_of(agent.env_id)
+        check_body(agent.env_id)
         name = agent.info["dataset"]
         ds = load_dataset(name, progress=False)
         other = made_on_other_data(d, ds)
         if other:
             raise SystemExit(f"{d}: {other}")
-        if name not in store["data"]:
-            store["data"][name] = data_posture(ds.observations, ds.episode_slices(), nq, dt)
+        arrays = dataset_arrays_hash(ds)
+        if store["data"].get(name, {}).get("dataset_arrays") != arrays:  # new, or made on other arrays
+            if ds.qpos is None:
+                raise SystemExit(f"{name} has no stored qpos: regenerate it (python -m cgm_lite datasets make {name})")
+            store["data"][name] = {"dataset_arrays": arrays, "cpu": cpu_description()} | posture(
+                [ds.qpos[s] for s in ds.episode_slices()])
         res = evaluate(agent, episodes=args.episodes, seed=args.eval_seed, record_states=True)
-        store["runs"].append(key | {"dataset": name, "normalized_mean": round(float(res.normalized.mean()), 2)}
-                             | rollout_posture(res.qpos))
-        write_result(args.out, {"what": "where trained agents' bodies go in their evaluation episodes (distance, "
-                                        f"mean height and pitch after {SETTLE} steps), and the datasets' own",
-                                "runs": store["runs"], "data": store["data"]})
+        store["runs"].append(key | {"dataset": name, "dataset_arrays": arrays,
+                                    "normalized_mean": round(float(res.normalized.mean()), 3)}
+                             | posture(res.qpos)
+                             | {"cpu": cpu_description(), "command": "python " + " ".join(sys.argv),
+                                "times": {"seconds": round(time.time() - t0, 1),
+                                          "cpu_seconds": round(time.process_time() - c0, 1)}})
+        atomic_write_json(args.out, {"what": "where trained agents' bodies go in their evaluation episodes "
+                                             f"(distance, mean root z and pitch after {SETTLE} steps), and the "
+                                             "datasets' own episodes", "runs": store["runs"], "data": store["data"]})
+        print(f"{d}: {store['runs'][-1]['distance_mean']:.1f} m on average, {store['runs'][-1]['still']} of "
+              f"{args.episodes} stood still; wrote {args.out}", flush=True)
     return 0
 
 

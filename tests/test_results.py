@@ -278,3 +278,20 @@ def test_probe_markdown_refuses_a_store_it_cannot_read():
         R.probe_markdown({"runs": [run]})
     no_choice = R.probe_markdown({"runs": [probe_run("table3", "hopper-x__cgm__seed0", 100, 10.0, [(0.5, 9.0)], [])]})
     assert "named in advance" not in no_choice and "chosen on it" not in no_choice
+
+
+def test_posture_markdown_by_hand():
+    def p(dist, still, pitch, z):
+        return {"episodes": 2, "distance_mean": sum(dist) / 2, "distance_min": min(dist), "distance_max": max(dist),
+                "still": still, "on_back": int(max(pitch) > 1.6), "pitch_mean": sum(pitch) / 2, "pitch_min": min(pitch), "pitch_max": max(pitch),
+                "rootz_mean": z}
+    store = {"runs": [{"grid": "g", "run": "hc__bc__seed0", "dataset": "hc", "eval_seed": 100, "normalized_mean": 27.046}
+                      | p([-0.04, 0.02], 2, [0.01, 0.03], -0.1458)],
+             "data": {"hc": p([70.0, 80.0], 0, [0.5, 0.9], -0.14)}}
+    lines = R.posture_markdown(store).splitlines()
+    assert len(lines) == 4 and lines[1] == "|---|---|---|---|---|---|---|---|"
+    assert lines[2] == "| hc: the data's own episodes | — | — | 75.0 (70.0 - 80.0) | 0 of 2 | 0 | 0.70 (0.50 - 0.90) | -0.140 |"
+    # 27.046 shows as the grid's 27.0; -0.01 m as 0.0, not -0.0
+    assert lines[3] == "| g/hc__bc__seed0 | 100+ | 27.0 | 0.0 (0.0 - 0.0) | 2 of 2 | 0 | 0.02 (0.01 - 0.03) | -0.146 |"
+    with pytest.raises(ValueError, match="at least one run"):
+        R.posture_markdown({"runs": []})

@@ -1,4 +1,4 @@
-"""scripts/rollout_posture.py: the root's distance, height and pitch, from recorded qpos and from observations."""
+"""scripts/rollout_posture.py: the root's distance, pitch and z from qpos, against hand values and the env."""
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -11,9 +11,9 @@ def mod():
     return scripts.load_script("rollout_posture")
 
 
-def test_rollout_posture_by_hand(mod):
+def test_posture_by_hand(mod):
     settle = mod.SETTLE
-    # episode 1: x from 1 to 4, height 0.5 then 0.7 after settling, pitch 0 then 0.2; episode 2 shorter than SETTLE
+    # episode 1: x from 1 to 4, root z 0.5 then 0.7 after settling, pitch 0 then 0.2; episode 2 shorter than SETTLE
     q1 = np.zeros((settle + 11, 3))
     q1[:, 0] = np.linspace(1.0, 4.0, len(q1))
     q1[:settle, 1], q1[settle:, 1] = 0.5, 0.7
@@ -21,23 +21,28 @@ def test_rollout_posture_by_hand(mod):
     q2 = np.zeros((5, 3))
     q2[:, 0] = [0.0, 0.0, -1.0, -1.0, -2.0]
     q2[:, 1], q2[:, 2] = 0.3, -0.4
-    got = mod.rollout_posture([q1, q2])
+    got = mod.posture([q1, q2])
     assert got["episodes"] == 2
     assert got["distance_mean"] == pytest.approx((3.0 - 2.0) / 2)
     assert (got["distance_min"], got["distance_max"]) == (-2.0, 3.0)
-    assert got["still"] == 0 and mod.rollout_posture([q2[:2], q1])["still"] == 1  # 0 m stood still, 3 m did not
-    assert got["height_mean"] == pytest.approx((0.7 + 0.3) / 2)
+    assert got["rootz_mean"] == pytest.approx((0.7 + 0.3) / 2)
     assert got["pitch_mean"] == pytest.approx((0.2 - 0.4) / 2)
-    assert got["length_mean"] == pytest.approx((settle + 10 + 4) / 2)
+    assert (got["pitch_min"], got["pitch_max"]) == (-0.4, 0.2)
+    assert got["per_episode"] == {"distance": [3.0, -2.0], "pitch": [0.2, -0.4], "steps": [settle + 11, 5]}
+    assert got["still"] == 0 and mod.posture([q2[:2], q1])["still"] == 1  # 0 m stood still, 3 m did not
+    assert got["on_back"] == 0
+    q2[:, 2] = -3.0  # on its back (about -pi), the other way round
+    assert mod.posture([q1, q2])["on_back"] == 1
 
 
 @pytest.mark.parametrize("env_id", ["HalfCheetah-v5", "Hopper-v5", "Walker2d-v5"])
-def test_observations_give_what_the_recorded_qpos_gives(mod, env_id):
-    """The observation layout the data side relies on, checked on the real env: obs[0], obs[1] are qpos[1],
-    qpos[2] exactly, and the forward velocity summed times dt is the distance within a few percent of the
-    path (MuJoCo integrates the inner steps' velocities; the observation shows the last)."""
-    nq, dt = mod.body_of(env_id)
+def test_posture_reads_the_env_as_its_observations_do(mod, env_id):
+    """What posture takes for x, z and pitch, checked on the real env against its observations (qpos[1:] then
+    qvel): the pitch is obs[:, 1] exactly, and the forward velocity obs[:, nq - 1] integrated over time
+    (trapezoids of width dt) gives the distance within a few percent of the path (MuJoCo integrates the inner
+    steps' velocities; an observation shows the last one)."""
     env = gym.make(env_id)
+    nq, dt = env.unwrapped.model.nq, env.unwrapped.dt
     obs, qpos = [env.reset(seed=0)[0]], [env.unwrapped.data.qpos.copy()]
     for t in range(200):
         o, _, term, _, _ = env.step(0.8 * np.sin(0.3 * t + np.arange(env.action_space.shape[0])))
@@ -47,17 +52,25 @@ def test_observations_give_what_the_recorded_qpos_gives(mod, env_id):
             break
     env.close()
     obs, qpos = np.array(obs), np.array(qpos)
-    from_data = mod.data_posture(obs[:-1], [slice(0, len(obs) - 1)], nq, dt)  # s_0 .. s_{T-1}, as in a dataset
-    from_qpos = mod.rollout_posture([qpos[:-1]])
-    assert from_data["height_mean"] == pytest.approx(from_qpos["height_mean"], abs=1e-6)
-    assert from_data["pitch_mean"] == pytest.approx(from_qpos["pitch_mean"], abs=1e-6)
-    path = np.abs(obs[:, nq - 1]).sum() * dt
-    assert abs(from_data["distance_mean"] - (qpos[-1, 0] - qpos[0, 0])) < 0.1 * path
+    got = mod.posture([qpos])
+    after = obs[mod.SETTLE:] if len(obs) > mod.SETTLE else obs
+    assert got["pitch_mean"] == pytest.approx(after[:, 1].mean(), abs=1e-4)
+    assert got["rootz_mean"] == pytest.approx(after[:, 0].mean(), abs=1e-4)
+    v = obs[:, nq - 1]
+    path = np.abs(v[1:]).sum() * dt
+    assert abs(got["distance_mean"] - (v[1:] + v[:-1]).sum() / 2 * dt) < 0.05 * path
 
 
-def test_other_bodies_and_missing_folders_are_refused(mod, tmp_path):
+def test_bad_input_is_refused_and_nothing_written(mod, tmp_path, capsys):
     with pytest.raises(SystemExit, match="Hopper, HalfCheetah, Walker2d only"):
-        mod.body_of("pointmaze-medium")
+        mod.check_body("pointmaze-medium")
+    mod.check_body("HalfCheetah-v5")  # no error
+    out = tmp_path / "p.json"
     with pytest.raises(SystemExit):
-        mod.main([str(tmp_path), "--out", str(tmp_path / "p.json")])
-    assert not (tmp_path / "p.json").exists()
+        mod.main([str(tmp_path), "--out", str(out)])
+    assert "no checkpoint.pt in" in capsys.readouterr().err
+    (tmp_path / "checkpoint.pt").write_bytes(b"")
+    with pytest.raises(SystemExit):
+        mod.main([str(tmp_path), "--episodes", "0", "--out", str(out)])
+    assert "--episodes must be >= 1 (got 0)" in capsys.readouterr().err
+    assert not out.exists()

@@ -28,6 +28,7 @@ __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score
 
 PUBLISHED_FILE = ROOT / "data" / "published.json"
 PROBE_FILE = RESULTS_ROOT / "ae_conditioning.json"  # what scripts/ae_conditioning.py writes
+POSTURE_FILE = RESULTS_ROOT / "rollout_posture.json"  # what scripts/rollout_posture.py writes
 
 CURVE_METRICS = {"normalized_mean": 1.0, "success_rate": 100.0}  # curve_stats' metrics and their scale
 
@@ -301,3 +302,29 @@ def probe_markdown(store: dict) -> str:
     if not held:
         lines.append("- no probe yet of a trial it was not chosen on")
     return "\n".join(lines) + "\n"
+
+
+def posture_markdown(store: dict) -> str:
+    """Where trained agents' bodies go (``scripts/rollout_posture.py``, stored in :data:`POSTURE_FILE`) as a
+    table: per dataset a row for its own episodes, then one per trial and set of reset seeds: the score, the
+    distance travelled (mean, and the least and most of one episode), how many episodes stood still and how
+    many went on their back, and the pitch (the mean over episodes, and the least and most of one episode's mean) and root z."""
+    runs = store.get("runs") or []
+    if not runs:
+        raise ValueError("posture_markdown needs a posture store with at least one run (scripts/rollout_posture.py "
+                         f"writes one to {POSTURE_FILE}); got {sorted(store)!r}")
+
+    def m(x: float) -> str:  # to 0.1, without a "-0.0"
+        return f"{x:.1f}".replace("-0.0", "0.0")
+
+    def row(name: str, seeds: str, score: str, p: dict) -> str:
+        return (f"| {name} | {seeds} | {score} | {m(p['distance_mean'])} ({m(p['distance_min'])} - "
+                f"{m(p['distance_max'])}) | {p['still']} of {p['episodes']} | {p['on_back']} | {p['pitch_mean']:.2f} "
+                f"({p['pitch_min']:.2f} - {p['pitch_max']:.2f}) | {p['rootz_mean']:.3f} |")
+    lines = ["| trial or data | reset seeds | score | distance (m): mean (min - max) | stood still | on its back | "
+             "pitch (rad): mean (min - max) | root z |", "|---" * 8 + "|"]
+    for name in sorted({r["dataset"] for r in runs}):
+        lines.append(row(f"{name}: the data's own episodes", "—", "—", store["data"][name]))
+        lines += [row(f"{r['grid']}/{r['run']}", f"{r['eval_seed']}+", f"{r['normalized_mean']:.1f}", r)
+                  for r in runs if r["dataset"] == name]
+    return "\n".join(lines)
