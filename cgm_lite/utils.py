@@ -109,6 +109,9 @@ def cpu_description(cpuinfo: str | None = None) -> str:
     return f"{model}, {'bf16 units: ' + ' '.join(fast) if fast else 'no bf16 units'}"
 
 
+# The notebook metadata key under which scripts/stamp_notebooks.py records machine_kind() as "outputs_made_on",
+# and tests/nbval_cpu.py reads it
+NOTEBOOK_STAMP = "cgm_lite"
 SIMD_FLAGS = ("avx512f", "avx512_bf16", "amx_bf16", "avx2", "fma")  # what picks numpy's, OpenBLAS's, torch's kernels
 
 

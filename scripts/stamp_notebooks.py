@@ -15,10 +15,7 @@ import nbformat
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))  # run as a script from anywhere: the repository's cgm_lite
-from cgm_lite.utils import atomic_write_bytes, machine_kind  # noqa: E402
-
-# The metadata key that tests/nbval_cpu.py reads (tests/test_nbval_cpu.py checks that it reads what this writes)
-STAMP = "cgm_lite"
+from cgm_lite.utils import NOTEBOOK_STAMP as STAMP, atomic_write_bytes, machine_kind  # noqa: E402
 
 
 def stamp(path: Path, kind: str) -> None:

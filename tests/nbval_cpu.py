@@ -11,8 +11,9 @@ A plain module (no pytest), imported as ``from tests.nbval_cpu import ...`` like
 """
 from __future__ import annotations
 
+from cgm_lite.utils import NOTEBOOK_STAMP as STAMP  # the notebook metadata key: {"outputs_made_on": machine kind}
+
 MARKER = "# OUTPUT_DEPENDS_ON_CPU"
-STAMP = "cgm_lite"  # the notebook metadata key: {"outputs_made_on": machine kind}
 
 
 def marked(source: str) -> bool:

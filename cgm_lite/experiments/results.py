@@ -308,7 +308,8 @@ def posture_markdown(store: dict) -> str:
     """Where trained agents' bodies go (``scripts/rollout_posture.py``, stored in :data:`POSTURE_FILE`) as a
     table: per dataset a row for its own episodes, then one per trial and set of reset seeds: the score, the
     distance travelled (mean, and the least and most of one episode), how many episodes stood still and how
-    many went on their back, and the pitch (the mean over episodes, and the least and most of one episode's mean) and root z."""
+    many went on their back, the pitch (the mean over episodes, and the least and most of one episode's mean)
+    and the root's z."""
     runs = store.get("runs") or []
     if not runs:
         raise ValueError("posture_markdown needs a posture store with at least one run (scripts/rollout_posture.py "
