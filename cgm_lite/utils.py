@@ -130,8 +130,12 @@ def has_bf16_units(cpu: str) -> bool:
     return "bf16 units:" in cpu
 
 
+PRINT_RESULT_CHARS = 2000  # write_result prints a result up to this size, and only its path above it
+
+
 def write_result(path: str | Path, result: dict) -> dict:
-    """Add where and how a benchmark ran (machine, load, torch threads, command) and write it atomically."""
+    """Add where and how a benchmark ran (machine, load, torch threads, command), write it atomically and print
+    it (its path alone when it is longer than PRINT_RESULT_CHARS)."""
     import torch  # see set_seed
     result = dict(result) | {
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU only, Python {platform.python_version()}",
@@ -140,7 +144,9 @@ def write_result(path: str | Path, result: dict) -> dict:
         "load_average_at_end": [round(x, 2) for x in os.getloadavg()],
         "command": "python " + " ".join(sys.argv)}
     atomic_write_json(path, result)
-    print(result)
+    text = json.dumps(result)
+    # a benchmark's result is a few lines: show it; a growing store (probes, maze ends) only says where it went
+    print(text if len(text) <= PRINT_RESULT_CHARS else f"wrote {path} ({len(text)} characters of JSON)")
     return result
 
 

@@ -40,6 +40,15 @@ def test_write_result_records_how_it_ran(tmp_path):
     assert {"machine", "torch_threads", "load_average_at_end", "command"} <= set(saved)
 
 
+def test_write_result_prints_a_short_result_and_only_the_path_of_a_long_one(tmp_path, capsys):
+    utils.write_result(tmp_path / "short.json", {"speed": 1.5})
+    assert json.loads(capsys.readouterr().out)["speed"] == 1.5
+    utils.write_result(tmp_path / "long.json", {"runs": ["x" * 100] * (utils.PRINT_RESULT_CHARS // 100)})
+    printed = capsys.readouterr().out
+    assert printed.startswith(f"wrote {tmp_path / 'long.json'} (") and "xxx" not in printed
+    assert len(json.loads((tmp_path / "long.json").read_text())["runs"]) == utils.PRINT_RESULT_CHARS // 100
+
+
 # ----------------------------------------------------------------------------- check_arg
 
 def test_check_arg_returns_accepted_values_unchanged():
