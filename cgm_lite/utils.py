@@ -150,6 +150,26 @@ def write_result(path: str | Path, result: dict) -> dict:
     return result
 
 
+class Stopwatch:
+    """Wall-clock and CPU seconds since it was made: what a stored result says it cost.
+    CPU seconds are this process's (``time.process_time``), so they exclude a trial beside it on the other core."""
+
+    def __init__(self):
+        self.wall0, self.cpu0 = time.time(), time.process_time()
+
+    @property
+    def seconds(self) -> float:
+        return round(time.time() - self.wall0, 1)
+
+    @property
+    def cpu_seconds(self) -> float:
+        return round(time.process_time() - self.cpu0, 1)
+
+    def times(self) -> dict:
+        """``{"seconds": wall, "cpu_seconds": cpu}``, rounded to 0.1 s: the shape the stores record."""
+        return {"seconds": self.seconds, "cpu_seconds": self.cpu_seconds}
+
+
 class LineProgress:
     """Progress for a log file or CI: one line every ``every`` percent, instead of a redrawn bar."""
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,7 @@ from cgm_lite.experiments import grid, results
 from cgm_lite.experiments.pipeline import ADVANTAGE_FILE, EVAL_SEED, dataset_arrays_hash, load_agent, made_on_other_data
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.experiments.train import load_checkpoint
-from cgm_lite.utils import cpu_description, write_result
+from cgm_lite.utils import Stopwatch, cpu_description, write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 QUANTILES = (0.02, 0.25, 0.5, 0.75, 0.98, 1.0)
@@ -83,7 +82,7 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
     """One run: its labels' quantiles, c(s) on the data's states, and the score per asked advantage.
     ``dataset``: the run's training data (default: loaded by the name its checkpoint records); refused when
     the checkpoint records other arrays (made on another kind of processor, see ``dataset_arrays_hash``)."""
-    t0, c0 = time.time(), time.process_time()
+    clock = Stopwatch()
     agent = load_agent(run_dir / "checkpoint.pt")
     if agent.conditioning != "advantage":
         raise SystemExit(f"{run_dir} holds a {agent.algo} run; this probe needs an advantage-conditioned one (cgm)")
@@ -126,7 +125,7 @@ def probe(run_dir: Path, episodes: int, sigma2s, dataset=None, eval_seed: int = 
             f"--eval-seed {eval_seed} --sigma2 {' '.join(f'{x:g}' for x in sigma2s)}",
             "labels": {f"q{q:g}": round(float(np.quantile(labels, q)), 3) for q in QUANTILES},
             "dataset_arrays": here, "cpu": cpu_description(),
-            "times": {"seconds": round(time.time() - t0, 1), "cpu_seconds": round(time.process_time() - c0, 1)},
+            "times": clock.times(),
             "results": rows}
 
 
@@ -194,7 +193,7 @@ def main(argv=None) -> int:
                                         "and by c(s) refitted with other expectiles",
                                 "named_in_advance": NAMED_IN_ADVANCE, "runs": runs})
     plot(runs, args.out.with_suffix(".png"))
-    print("wrote", args.out, args.out.with_suffix(".png"))
+    print("wrote", args.out.with_suffix(".png"))
     return 0
 
 

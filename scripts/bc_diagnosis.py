@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +20,7 @@ from cgm_lite.config import preset
 from cgm_lite.data import load_dataset
 from cgm_lite.experiments.pipeline import EVAL_SEED, load_agent, train_agent
 from cgm_lite.experiments.rollout import evaluate
-from cgm_lite.utils import write_result
+from cgm_lite.utils import Stopwatch, write_result
 
 ROOT = Path(__file__).resolve().parents[1]
 OLD = {"train": {"batch_size": 64, "lr": 1e-3, "warmup_steps": 200, "weight_decay": 1e-4, "grad_clip": 0.25,
@@ -48,7 +47,7 @@ def main(argv=None):
     ds = load_dataset(args.dataset)
     rows = []
     for name, changes in VARIANTS.items():
-        scores, t0 = [], time.process_time()
+        scores, clock = [], Stopwatch()
         for seed in args.seeds:
             cfg = RECIPE.override(changes).override({"train": {"steps": args.steps}})
             with tempfile.TemporaryDirectory() as tmp:
@@ -57,7 +56,7 @@ def main(argv=None):
             scores.append(float(res.normalized.mean()))
         rows.append({"variant": name, "changes": changes, "scores": [round(s, 2) for s in scores],
                      "mean": round(float(np.mean(scores)), 2), "std": round(float(np.std(scores)), 2),
-                     "cpu_seconds": round(time.process_time() - t0, 1)})
+                     "cpu_seconds": clock.cpu_seconds})
         print(f"{name:22s} {np.mean(scores):6.1f} +- {np.std(scores):5.1f}   {scores}", flush=True)
     write_result(args.out, {"what": "BC on " + args.dataset + ": old shipped settings vs the recipe, one factor "
                             "at a time", "updates": args.steps, "seeds": args.seeds, "episodes": 10,

@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,7 @@ from cgm_lite.data import mazes  # noqa: E402
 from cgm_lite.experiments.grid import CACHE_ROOT, RESULTS_ROOT, load_spec, read_result, trials  # noqa: E402
 from cgm_lite.experiments.pipeline import load_agent  # noqa: E402
 from cgm_lite.experiments.rollout import evaluate, make_env  # noqa: E402
-from cgm_lite.utils import write_result  # noqa: E402
+from cgm_lite.utils import Stopwatch, write_result  # noqa: E402
 
 
 def ends(agent, episodes: int, seed: int) -> dict:
@@ -70,14 +69,14 @@ def main(argv=None) -> int:
             continue  # not finished, or trained on another machine: nothing to run
         if runs.get(t.id, {}).get("result_last_point") == result["curve"][-1]:
             continue  # done for this very result (a trial run again has other times: a new entry)
-        cpu = time.process_time()
+        clock = Stopwatch()
         agent = load_agent(ck)
         if agent.info["steps"] != result["updates"]:
             print(f"{t.id}: the cached checkpoint is not the one of its result, skipped", flush=True)
             continue
         run = ends(agent, spec.eval_episodes, result["eval_seed"])
         runs[t.id] = run | {"same_as_grid": bool(np.isclose(np.mean(run["success"]), result["curve"][-1]["success_rate"])),
-                            "result_last_point": result["curve"][-1], "cpu_seconds": round(time.process_time() - cpu, 1)}
+                            "result_last_point": result["curve"][-1], "cpu_seconds": clock.cpu_seconds}
         write_result(args.out, {"what": "where the test episodes of finished maze trials ended: BFS distance (cells) "
                                         "to the goal of the last and of the closest cell reached "
                                         "(scripts/maze_ends.py)",

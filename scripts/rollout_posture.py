@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ from cgm_lite.data import load_dataset
 from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_arrays_hash, load_agent, made_on_other_data
 from cgm_lite.experiments.results import POSTURE_FILE
 from cgm_lite.experiments.rollout import evaluate
-from cgm_lite.utils import atomic_write_json, cpu_description
+from cgm_lite.utils import Stopwatch, atomic_write_json, cpu_description
 
 SETTLE = 100  # steps left out of the mean root z and pitch (the start pose says nothing of the gait)
 STILL = 1.0  # metres: an episode whose body travels less than this stood still
@@ -85,7 +84,7 @@ def main(argv=None) -> int:
         if any({k: r.get(k) for k in key} == key for r in store["runs"]):
             print(f"{d} ({args.episodes} episodes from reset seed {args.eval_seed}): already in {args.out}", flush=True)
             continue
-        t0, c0 = time.time(), time.process_time()
+        clock = Stopwatch()
         agent = load_agent(d / "checkpoint.pt")
         check_body(agent.env_id)
         name = agent.info["dataset"]
@@ -104,8 +103,7 @@ def main(argv=None) -> int:
                                     "normalized_mean": round(float(res.normalized.mean()), 3)}
                              | posture(res.qpos)
                              | {"cpu": cpu_description(), "command": "python " + " ".join(sys.argv),
-                                "times": {"seconds": round(time.time() - t0, 1),
-                                          "cpu_seconds": round(time.process_time() - c0, 1)}})
+                                "times": clock.times()})
         atomic_write_json(args.out, {"what": "where trained agents' bodies go in their evaluation episodes "
                                              f"(distance, mean root z and pitch after {SETTLE} steps), and the "
                                              "datasets' own episodes", "runs": store["runs"], "data": store["data"]})

@@ -26,7 +26,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +38,7 @@ from cgm_lite.config import preset  # noqa: E402
 from cgm_lite.data import load_dataset, mazes  # noqa: E402
 from cgm_lite.experiments.pipeline import dataset_arrays_hash  # noqa: E402
 from cgm_lite.experiments.rollout import make_env  # noqa: E402
-from cgm_lite.utils import write_result  # noqa: E402
+from cgm_lite.utils import Stopwatch, write_result  # noqa: E402
 
 
 def move_kinds(ds, env) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -98,9 +97,9 @@ def main(argv=None) -> int:
             print(f"sigma {sigma}, gamma {gamma}, {steps} updates: already in {args.out}", flush=True)
             continue
         cfg = base.override({"value": {"steps": steps, "gamma": gamma, "sigma": sigma}})
-        t = time.process_time()
+        clock = Stopwatch()
         v = fit_value(ds, cfg.value, seed=0, progress=False)
-        cpu = time.process_time() - t
+        cpu = clock.cpu_seconds
         for lam in args.lams:  # one fit, relabelled with each lambda (Eq. 6)
             if (sigma, gamma, steps, lam) in done:
                 continue

@@ -49,6 +49,22 @@ def test_write_result_prints_a_short_result_and_only_the_path_of_a_long_one(tmp_
     assert len(json.loads((tmp_path / "long.json").read_text())["runs"]) == utils.PRINT_RESULT_CHARS // 100
 
 
+def test_stopwatch_counts_wall_and_cpu_seconds_apart(monkeypatch):
+    wall, cpu = iter([100.0, 103.26, 103.26]), iter([50.0, 50.94, 50.94])
+    monkeypatch.setattr(utils.time, "time", lambda: next(wall))
+    monkeypatch.setattr(utils.time, "process_time", lambda: next(cpu))
+    clock = utils.Stopwatch()  # reads 100.0 / 50.0
+    assert clock.seconds == 3.3 and clock.cpu_seconds == 0.9  # 3.26 s wall, 0.94 s CPU, rounded to 0.1 s
+    assert clock.times() == {"seconds": 3.3, "cpu_seconds": 0.9}
+
+
+def test_stopwatch_leaves_out_time_the_process_spent_waiting():
+    import time
+    clock = utils.Stopwatch()
+    time.sleep(0.3)
+    assert clock.seconds >= 0.3 and clock.cpu_seconds < 0.2
+
+
 # ----------------------------------------------------------------------------- check_arg
 
 def test_check_arg_returns_accepted_values_unchanged():

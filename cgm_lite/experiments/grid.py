@@ -48,7 +48,7 @@ from pathlib import Path
 from cgm_lite.agents.registry import ALGOS
 from cgm_lite.config import ABLATIONS, PRESETS, RunConfig, preset
 from cgm_lite.data.regenerated import NAMES, ROOT, parse_name
-from cgm_lite.utils import atomic_write_bytes, atomic_write_json, check_arg, cpu_description, has_bf16_units
+from cgm_lite.utils import Stopwatch, atomic_write_bytes, atomic_write_json, check_arg, cpu_description, has_bf16_units
 
 RESULTS_ROOT = ROOT / "data" / "results"
 CACHE_ROOT = ROOT / "cache" / "grid"
@@ -342,7 +342,7 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
 
     torch.set_num_threads(1)
     spec, trial = GridSpec(**spec_dict), Trial(**trial)
-    t0, c0 = time.time(), time.process_time()
+    clock = Stopwatch()
     ds = load_dataset(trial.dataset, size=spec.dataset_size, seed=0, progress=False)
     folder = Path(cache_dir) / trial.id
     if why := made_on_other_data(folder, ds):  # e.g. parked on another kind of processor: start again here
@@ -364,8 +364,8 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
                        | ({"success_rate": last["success_rate"]} if "success_rate" in last else {}),
               "times": {"train_seconds": round(state["clock"]["seconds"], 1),
                         "train_cpu_seconds": round(state["clock"]["cpu_seconds"], 1),
-                        "this_call_seconds": round(time.time() - t0, 1),
-                        "this_call_cpu_seconds": round(time.process_time() - c0, 1)},
+                        "this_call_seconds": clock.seconds,
+                        "this_call_cpu_seconds": clock.cpu_seconds},
               "machine": f"{platform.machine()}, {os.cpu_count()} cores, torch threads 1", "cpu": cpu_description()}
     atomic_write_json(Path(results_dir) / f"{trial.id}.json", result)
     return result
