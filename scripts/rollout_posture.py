@@ -4,8 +4,12 @@ A normalised score of 2 can be a cheetah that stands still or one that tips over
 say which. This script replays a finished trial's evaluation episodes (reset seeds 100+, the grid's) and
 summarises the MuJoCo root of the body in each (hopper, halfcheetah, walker2d: qpos[0] forward position,
 qpos[1] the root's z, qpos[2] its pitch): the distance travelled, the mean pitch and root z after the first
-``SETTLE`` steps, and which episodes stood still or went on their back. The same numbers for the dataset's own episodes come from
-its stored qpos (D4RL's ``infos/qpos``, the state before each step). Results go to
+``SETTLE`` steps, which episodes stood still or went on their back, and the opening lean (the pitch farthest
+from level over the first ``OPENING`` states: Gymnasium's Hopper and Walker2d end an episode once it leaves
++-0.2 rad, resp. +-1 rad). The same numbers for the dataset's own episodes come from
+its stored qpos (D4RL's ``infos/qpos``, the state before each step); a medium-expert dataset's are given
+for its whole and for each of its two parts (the medium policy's episodes, then the expert's: their
+openings differ). Results go to
 :data:`cgm_lite.experiments.results.POSTURE_FILE` (data/results/rollout_posture.json), one entry per trial,
 reset seed and episode count, each with its CPU, arrays, command and time; ``results.posture_markdown``
 tabulates them.
@@ -27,12 +31,14 @@ from pathlib import Path
 import numpy as np
 
 from cgm_lite.data import load_dataset
+from cgm_lite.data.regenerated import parse_name
 from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_arrays_hash, load_agent, made_on_other_data
 from cgm_lite.experiments.results import POSTURE_FILE
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.utils import Stopwatch, atomic_write_json, cpu_description
 
 SETTLE = 100  # steps left out of the mean root z and pitch (the start pose says nothing of the gait)
+OPENING = 20  # states: the opening lean is the pitch farthest from level over an episode's first OPENING
 STILL = 1.0  # metres: an episode whose body travels less than this stood still
 ON_BACK = np.pi / 2  # rad: an episode whose mean pitch after SETTLE is beyond this (either way) went on its back
 BODIES = ("Hopper", "HalfCheetah", "Walker2d")
@@ -41,22 +47,43 @@ BODIES = ("Hopper", "HalfCheetah", "Walker2d")
 def posture(qpos: list[np.ndarray]) -> dict:
     """From the qpos of each episode (steps x nq; x = qpos[:, 0], root z qpos[:, 1], pitch qpos[:, 2]): per
     episode the distance (last x - first x), and the mean root z and pitch over its steps after SETTLE (all
-    of them in an episode that short); over episodes their means, how many stood still (|distance| < STILL)
-    and how many went on their back (|mean pitch| > ON_BACK)."""
+    of them in an episode that short), and the opening lean: the pitch of largest magnitude (sign kept) over
+    its first OPENING states (for an agent's episode these include the state it ended in; a dataset's qpos
+    are the states before each step); over episodes their means, the least and most, how many stood still
+    (|distance| < STILL) and how many went on their back (|mean pitch| > ON_BACK)."""
     def after(x):
         return x[SETTLE:] if len(x) > SETTLE else x
     dist = np.array([q[-1, 0] - q[0, 0] for q in qpos])
     pitch = np.array([after(q[:, 2]).mean() for q in qpos])
     z = np.array([after(q[:, 1]).mean() for q in qpos])
+    lean = np.array([q[:OPENING, 2][np.argmax(np.abs(q[:OPENING, 2]))] for q in qpos])
     return {"episodes": len(qpos), "distance_mean": round(float(dist.mean()), 3),
             "distance_min": round(float(dist.min()), 3), "distance_max": round(float(dist.max()), 3),
             "still": int(np.sum(np.abs(dist) < STILL)), "on_back": int(np.sum(np.abs(pitch) > ON_BACK)),
             "pitch_mean": round(float(pitch.mean()), 4),
             "pitch_min": round(float(pitch.min()), 4), "pitch_max": round(float(pitch.max()), 4),
             "rootz_mean": round(float(z.mean()), 4),
+            "opening_lean_mean": round(float(lean.mean()), 4),
+            "opening_lean_min": round(float(lean.min()), 4), "opening_lean_max": round(float(lean.max()), 4),
             "per_episode": {"distance": [round(float(d), 2) for d in dist],
                             "pitch": [round(float(p), 3) for p in pitch],
+                            "opening_lean": [round(float(x), 3) for x in lean],
                             "steps": [int(len(q)) for q in qpos]}}
+
+
+def data_posture(ds) -> dict:
+    """:func:`posture` of a dataset's own episodes (its stored qpos); for a medium-expert dataset also
+    ``parts``: the same for the episodes of each of its segments (the recipe's medium policy, then its
+    expert: each segment's episodes lie inside it, the collection ends them at its last transition)."""
+    if ds.qpos is None:
+        raise SystemExit(f"{ds.name} has no stored qpos: regenerate it (python -m cgm_lite datasets make {ds.name})")
+    slices = ds.episode_slices()
+    out = posture([ds.qpos[s] for s in slices])
+    if parse_name(ds.name)[1] == "medium-expert":
+        (medium, n_medium), (expert, _) = ds.meta["segments"]
+        out["parts"] = {f"medium ({medium})": posture([ds.qpos[s] for s in slices if s.start < n_medium]),
+                        f"expert ({expert})": posture([ds.qpos[s] for s in slices if s.start >= n_medium])}
+    return out
 
 
 def check_body(env_id: str) -> None:
@@ -93,11 +120,9 @@ def main(argv=None) -> int:
         if other:
             raise SystemExit(f"{d}: {other}")
         arrays = dataset_arrays_hash(ds)
-        if store["data"].get(name, {}).get("dataset_arrays") != arrays:  # new, or made on other arrays
-            if ds.qpos is None:
-                raise SystemExit(f"{name} has no stored qpos: regenerate it (python -m cgm_lite datasets make {name})")
-            store["data"][name] = {"dataset_arrays": arrays, "cpu": cpu_description()} | posture(
-                [ds.qpos[s] for s in ds.episode_slices()])
+        had = store["data"].get(name, {})
+        if had.get("dataset_arrays") != arrays or "opening_lean_mean" not in had:  # new, other arrays, or older
+            store["data"][name] = {"dataset_arrays": arrays, "cpu": cpu_description()} | data_posture(ds)
         res = evaluate(agent, episodes=args.episodes, seed=args.eval_seed, record_states=True)
         store["runs"].append(key | {"dataset": name, "dataset_arrays": arrays,
                                     "normalized_mean": round(float(res.normalized.mean()), 3)}

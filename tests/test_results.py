@@ -281,17 +281,23 @@ def test_probe_markdown_refuses_a_store_it_cannot_read():
 
 
 def test_posture_markdown_by_hand():
-    def p(dist, still, pitch, z):
+    def p(dist, still, pitch, z, lean=None):
         return {"episodes": 2, "distance_mean": sum(dist) / 2, "distance_min": min(dist), "distance_max": max(dist),
                 "still": still, "on_back": int(max(pitch) > 1.6), "pitch_mean": sum(pitch) / 2, "pitch_min": min(pitch), "pitch_max": max(pitch),
-                "rootz_mean": z}
+                "rootz_mean": z} | ({} if lean is None else {"opening_lean_mean": sum(lean) / 2, "opening_lean_min": min(lean),
+                                                              "opening_lean_max": max(lean)})
     store = {"runs": [{"grid": "g", "run": "hc__bc__seed0", "dataset": "hc", "eval_seed": 100, "normalized_mean": 27.046}
-                      | p([-0.04, 0.02], 2, [0.01, 0.03], -0.1458)],
-             "data": {"hc": p([70.0, 80.0], 0, [0.5, 0.9], -0.14)}}
+                      | p([-0.04, 0.02], 2, [0.01, 0.03], -0.1458, [-0.2104, -0.19])],
+             "data": {"hc": p([70.0, 80.0], 0, [0.5, 0.9], -0.14)
+                      | {"parts": {"expert (e.npz)": p([90.0, 100.0], 0, [0.1, 0.2], 1.2, [-0.18, -0.17])}}}}
     lines = R.posture_markdown(store).splitlines()
-    assert len(lines) == 4 and lines[1] == "|---|---|---|---|---|---|---|---|"
-    assert lines[2] == "| hc: the data's own episodes | — | — | 75.0 (70.0 - 80.0) | 0 of 2 | 0 | 0.70 (0.50 - 0.90) | -0.140 |"
+    assert len(lines) == 5 and lines[1] == "|---|---|---|---|---|---|---|---|---|"
+    # a data entry written before the opening lean was recorded shows a dash there
+    assert lines[2] == "| hc: the data's own episodes | — | — | 75.0 (70.0 - 80.0) | 0 of 2 | 0 | 0.70 (0.50 - 0.90) | — | -0.140 |"
+    assert lines[3] == ("| hc: the data's expert (e.npz) part | — | — | 95.0 (90.0 - 100.0) | 0 of 2 | 0 | 0.15 (0.10 - 0.20) | "
+                        "-0.175 (-0.180 - -0.170) | 1.200 |")
     # 27.046 shows as the grid's 27.0; -0.01 m as 0.0, not -0.0
-    assert lines[3] == "| g/hc__bc__seed0 | 100+ | 27.0 | 0.0 (0.0 - 0.0) | 2 of 2 | 0 | 0.02 (0.01 - 0.03) | -0.146 |"
+    assert lines[4] == ("| g/hc__bc__seed0 | 100+ | 27.0 | 0.0 (0.0 - 0.0) | 2 of 2 | 0 | 0.02 (0.01 - 0.03) | "
+                        "-0.200 (-0.210 - -0.190) | -0.146 |")
     with pytest.raises(ValueError, match="at least one run"):
         R.posture_markdown({"runs": []})

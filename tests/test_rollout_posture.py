@@ -21,6 +21,8 @@ def test_posture_by_hand(mod):
     q2 = np.zeros((5, 3))
     q2[:, 0] = [0.0, 0.0, -1.0, -1.0, -2.0]
     q2[:, 1], q2[:, 2] = 0.3, -0.4
+    q1[3, 2] = -0.15  # the opening: q1 leans back to -0.15 at its 4th state, +0.2 only after SETTLE;
+    q1[mod.OPENING, 2] = -0.5  # a lean one state after the opening does not count
     got = mod.posture([q1, q2])
     assert got["episodes"] == 2
     assert got["distance_mean"] == pytest.approx((3.0 - 2.0) / 2)
@@ -28,7 +30,12 @@ def test_posture_by_hand(mod):
     assert got["rootz_mean"] == pytest.approx((0.7 + 0.3) / 2)
     assert got["pitch_mean"] == pytest.approx((0.2 - 0.4) / 2)
     assert (got["pitch_min"], got["pitch_max"]) == (-0.4, 0.2)
-    assert got["per_episode"] == {"distance": [3.0, -2.0], "pitch": [0.2, -0.4], "steps": [settle + 11, 5]}
+    assert (got["opening_lean_min"], got["opening_lean_max"]) == (-0.4, -0.15)  # q2's whole 5 states lean -0.4
+    assert got["opening_lean_mean"] == pytest.approx((-0.15 - 0.4) / 2)
+    assert got["per_episode"] == {"distance": [3.0, -2.0], "pitch": [0.2, -0.4], "opening_lean": [-0.15, -0.4],
+                                  "steps": [settle + 11, 5]}
+    q1[5, 2] = 0.3  # a forward lean larger than the back lean is the one kept, sign and all
+    assert mod.posture([q1])["opening_lean_mean"] == 0.3
     assert got["still"] == 0 and mod.posture([q2[:2], q1])["still"] == 1  # 0 m stood still, 3 m did not
     assert got["on_back"] == 0
     q2[:, 2] = -3.0  # on its back (about -pi), the other way round
@@ -59,6 +66,34 @@ def test_posture_reads_the_env_as_its_observations_do(mod, env_id):
     v = obs[:, nq - 1]
     path = np.abs(v[1:]).sum() * dt
     assert abs(got["distance_mean"] - (v[1:] + v[:-1]).sum() / 2 * dt) < 0.05 * path
+
+
+def test_data_posture_splits_a_medium_expert_dataset_where_its_recipe_does(mod):
+    """Three episodes in the first segment (the medium policy's, 6 transitions) and two in the second: the
+    parts hold those episodes' postures, the whole all five; a dataset of another level has no parts."""
+    from cgm_lite.data.dataset import OfflineDataset
+    lengths, n, nq = [2, 1, 3, 4, 2], 12, 6
+    qpos = np.zeros((n, nq))
+    qpos[:, 0] = np.arange(n, dtype=float)  # x = index: an episode of length L travels L - 1
+    qpos[6:, 2] = -0.3  # the expert episodes lean back
+    ends = np.cumsum(lengths) - 1
+    term = np.zeros(n, bool)
+    term[ends] = True
+    ds = OfflineDataset(observations=np.zeros((n, 11), np.float32), actions=np.zeros((n, 3), np.float32),
+                        rewards=np.zeros(n, np.float32), next_observations=np.zeros((n, 11), np.float32),
+                        terminals=term, timeouts=np.zeros(n, bool), qpos=qpos, qvel=np.zeros((n, 6)),
+                        name="hopper-medium-expert", env_id="Hopper-v5",
+                        meta={"segments": [["m.npz", 6], ["e.npz", 6]]})
+    got = mod.data_posture(ds)
+    assert got["episodes"] == 5 and set(got["parts"]) == {"medium (m.npz)", "expert (e.npz)"}
+    med, exp = got["parts"]["medium (m.npz)"], got["parts"]["expert (e.npz)"]
+    assert med["episodes"] == 3 and med["per_episode"]["distance"] == [1.0, 0.0, 2.0] and med["opening_lean_mean"] == 0
+    assert exp["episodes"] == 2 and exp["per_episode"]["distance"] == [3.0, 1.0] and exp["opening_lean_mean"] == -0.3
+    ds.name = "hopper-medium"
+    assert "parts" not in mod.data_posture(ds)
+    ds.qpos = None
+    with pytest.raises(SystemExit, match="hopper-medium has no stored qpos"):
+        mod.data_posture(ds)
 
 
 def test_bad_input_is_refused_and_nothing_written(mod, tmp_path, capsys):

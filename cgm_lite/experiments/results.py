@@ -306,10 +306,11 @@ def probe_markdown(store: dict) -> str:
 
 def posture_markdown(store: dict) -> str:
     """Where trained agents' bodies go (``scripts/rollout_posture.py``, stored in :data:`POSTURE_FILE`) as a
-    table: per dataset a row for its own episodes, then one per trial and set of reset seeds: the score, the
-    distance travelled (mean, and the least and most of one episode), how many episodes stood still and how
-    many went on their back, the pitch (the mean over episodes, and the least and most of one episode's mean)
-    and the root's z."""
+    table: per dataset a row for its own episodes (and one per part of a mixed dataset, where stored), then
+    one per trial and set of reset seeds: the score, the distance travelled (mean, and the least and most of
+    one episode), how many episodes stood still and how many went on their back, the pitch (the mean over
+    episodes, and the least and most of one episode's mean), the opening lean (likewise; "—" in an entry
+    written before it was recorded) and the root's z."""
     runs = store.get("runs") or []
     if not runs:
         raise ValueError("posture_markdown needs a posture store with at least one run (scripts/rollout_posture.py "
@@ -319,13 +320,17 @@ def posture_markdown(store: dict) -> str:
         return f"{x:.1f}".replace("-0.0", "0.0")
 
     def row(name: str, seeds: str, score: str, p: dict) -> str:
+        lean = (f"{p['opening_lean_mean']:.3f} ({p['opening_lean_min']:.3f} - {p['opening_lean_max']:.3f})"
+                if "opening_lean_mean" in p else "—")
         return (f"| {name} | {seeds} | {score} | {m(p['distance_mean'])} ({m(p['distance_min'])} - "
                 f"{m(p['distance_max'])}) | {p['still']} of {p['episodes']} | {p['on_back']} | {p['pitch_mean']:.2f} "
-                f"({p['pitch_min']:.2f} - {p['pitch_max']:.2f}) | {p['rootz_mean']:.3f} |")
+                f"({p['pitch_min']:.2f} - {p['pitch_max']:.2f}) | {lean} | {p['rootz_mean']:.3f} |")
     lines = ["| trial or data | reset seeds | score | distance (m): mean (min - max) | stood still | on its back | "
-             "pitch (rad): mean (min - max) | root z |", "|---" * 8 + "|"]
+             "pitch (rad): mean (min - max) | opening lean (rad): mean (min - max) | root z |", "|---" * 9 + "|"]
     for name in sorted({r["dataset"] for r in runs}):
         lines.append(row(f"{name}: the data's own episodes", "—", "—", store["data"][name]))
+        lines += [row(f"{name}: the data's {part} part", "—", "—", p)
+                  for part, p in store["data"][name].get("parts", {}).items()]
         lines += [row(f"{r['grid']}/{r['run']}", f"{r['eval_seed']}+", f"{r['normalized_mean']:.1f}", r)
                   for r in runs if r["dataset"] == name]
     return "\n".join(lines)
