@@ -35,6 +35,7 @@ ABLATIONS: dict[str, str] = {
 }
 CONDITIONINGS = ("advantage", "rtg", "none")
 NORMALIZATIONS = ("act", "none")
+SCHEDULES = ("constant", "cosine")  # a learning-rate group's schedule after the warm-up (make_optimizer)
 
 
 @dataclass(frozen=True)
@@ -180,10 +181,13 @@ class IQLConfig:
     gamma: float = 0.99                 # discount
     tau: float = 5e-3                   # Polyak rate of the target Q networks
     reward_scale: float | str = "act"   # rewards x this: "act" = 1000 / (max - min episode return) (IQL's)
+    actor_schedule: str = "constant"    # the policy's learning rate: "constant", or "cosine" from train.lr to 0
+                                        # over train.steps (the IQL paper's and CORL's, over their 1M steps)
 
     def __post_init__(self):
         if self.reward_scale != "act":
             check_arg("reward_scale", self.reward_scale, lo=0.0, lo_open=True, what="or 'act'")
+        check_arg("actor_schedule", self.actor_schedule, choices=SCHEDULES)
         check_arg("expectile", self.expectile, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
         check_arg("beta", self.beta, lo=0.0)
         check_arg("max_weight", self.max_weight, lo=0.0, lo_open=True)

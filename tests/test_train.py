@@ -1,5 +1,6 @@
 """The training loop: loss goes down, checkpoints are safe, resume is exact (weights and learning curve),
 the one update (clipping or not, optimiser groups, the after_update hook)."""
+import copy
 import time
 
 import numpy as np
@@ -8,10 +9,11 @@ import torch
 
 from cgm_lite.agents.bc import BCPolicy
 from cgm_lite.agents.iql import IQL
-from cgm_lite.config import MLP_TRAIN, TrainConfig, preset
+from cgm_lite.config import MLP_TRAIN, IQLConfig, TrainConfig, preset
 from cgm_lite.data.dataset import OfflineDataset
 from cgm_lite.data.transitions import TransitionSampler
-from cgm_lite.experiments.train import CHECKPOINT_FORMAT, load_checkpoint, make_optimizer, train, update_step
+from cgm_lite.experiments.train import (CHECKPOINT_FORMAT, check_same_settings, cosine_factor, load_checkpoint,
+                                        make_optimizer, train, update_step)
 from cgm_lite.mdi.cgm import CGM
 from cgm_lite.mdi.windows import WindowSampler
 from tests.toys import mlp_cfg, state_dicts_equal, transition_batch
@@ -226,6 +228,73 @@ def test_make_optimizer_honours_the_groups():
     # without optimizer_groups: one group at the training rate
     opt, _ = make_optimizer(torch.nn.Linear(2, 2), TrainConfig(lr=1e-3, warmup_steps=0))
     assert len(opt.param_groups) == 1 and opt.param_groups[0]["lr"] == pytest.approx(1e-3)
+
+
+def test_cosine_factor_is_torchs_cosine_annealing():
+    """Our factor against torch's CosineAnnealingLR (eta_min 0), step by step, and the hand values."""
+    opt = torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=1.0)
+    ref = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=8)
+    for t in range(9):
+        assert cosine_factor(t, 8) == pytest.approx(opt.param_groups[0]["lr"], abs=1e-12)
+        opt.step()
+        ref.step()
+    assert (cosine_factor(0, 8), cosine_factor(4, 8), cosine_factor(8, 8), cosine_factor(12, 8)) == \
+        (1.0, pytest.approx(0.5), pytest.approx(0.0), pytest.approx(0.0))  # held at 0 after the run
+
+
+def test_make_optimizer_decays_a_cosine_group_over_the_run_and_refuses_an_unknown_schedule():
+    class Cos(TwoGroups):
+        def optimizer_groups(self):
+            return [{"params": self.a.parameters()}, {"params": self.b.parameters(), "schedule": "cosine"}]
+    opt, sched = make_optimizer(Cos(), TrainConfig(lr=1e-3, warmup_steps=2, steps=10))
+    lrs = []
+    for _ in range(11):
+        lrs.append([g["lr"] for g in opt.param_groups])
+        opt.step()
+        sched.step()
+    # the constant group: the warm-up (half, then whole); the cosine one: the warm-up times (1 + cos(pi t / 10)) / 2
+    assert [x[0] for x in lrs] == [pytest.approx(v) for v in [5e-4] + [1e-3] * 10]
+    assert lrs[0][1] == pytest.approx(5e-4 * 1.0) and lrs[5][1] == pytest.approx(1e-3 * 0.5)
+    assert lrs[10][1] == pytest.approx(0.0, abs=1e-12)
+
+    class Bad(TwoGroups):
+        def optimizer_groups(self):
+            return [{"params": self.a.parameters(), "schedule": "linear"}]
+    with pytest.raises(ValueError, match="schedule must be one of 'constant', 'cosine', got 'linear'"):
+        make_optimizer(Bad(), TrainConfig())
+    with pytest.raises(ValueError, match="actor_schedule must be one of 'constant', 'cosine', got 'step'"):
+        IQLConfig(actor_schedule="step")
+
+
+def test_iql_with_a_constant_actor_trains_as_one_group_did():
+    """IQL's two optimiser groups (critics; policy with its schedule), constant: exactly the weights of
+    the one group over all its parameters that it had before the groups existed."""
+    torch.manual_seed(0)
+    a = IQL(mlp_cfg())
+    b = copy.deepcopy(a)
+    cfg = TrainConfig(lr=3e-4, warmup_steps=0, weight_decay=0.0, steps=30)
+    opt_a, sched_a = make_optimizer(a, cfg)
+    opt_b = torch.optim.AdamW(list(b.parameters()), lr=3e-4, betas=cfg.betas, weight_decay=0.0, fused=True)
+    sched_b = torch.optim.lr_scheduler.LambdaLR(opt_b, lambda s: 1.0)
+    for i in range(30):
+        batch = transition_batch(32, seed=i, dtype=torch.float32)
+        update_step(a, batch, opt_a, sched_a, cfg)
+        update_step(b, batch, opt_b, sched_b, cfg)
+    assert state_dicts_equal(a, b)
+    c = IQL(mlp_cfg(), IQLConfig(actor_schedule="cosine"))  # the schedule goes with the policy's group only
+    groups = c.optimizer_groups()
+    assert [g.get("schedule", "constant") for g in groups] == ["constant", "cosine"]
+    assert groups[1]["params"] == list(c.policy.parameters())
+
+
+def test_a_setting_added_since_the_checkpoint_counts_as_its_default():
+    now = preset("lesson", "iql").to_dict()
+    before = copy.deepcopy(now)
+    del before["iql"]["actor_schedule"]  # a checkpoint written before the setting existed
+    check_same_settings({"run_config": before}, {"run_config": now}, "ck.pt")  # its default: the same run
+    cosine = preset("lesson", "iql").override({"iql": {"actor_schedule": "cosine"}}).to_dict()
+    with pytest.raises(ValueError, match=r"iql.actor_schedule: 'constant' in the checkpoint, 'cosine' now"):
+        check_same_settings({"run_config": before}, {"run_config": cosine}, "ck.pt")
 
 
 def test_mlp_agents_ignore_bf16_autocast():

@@ -10,10 +10,11 @@ IQL extracts a policy by advantage-weighted regression:
 
 All three are computed from the same batch and the same (pre-update) networks and summed; the stop-
 gradients make each term train only its own network, so one Adam step on the sum is three separate Adam
-steps (equal learning rates, as in the published settings). The policy is deterministic (CORL's MuJoCo
-configs: ``iql_deterministic``), tanh-squashed into MuJoCo's action box. One simplification: the IQL
-paper and CORL decay the actor's learning rate with a cosine schedule over the run; here every network
-keeps the constant rate of the training loop (the loop has one schedule, a linear warm-up).
+steps (equal learning rates, as in the published settings). The policy is deterministic (CORL's
+``iql_deterministic``; its MuJoCo configs set it false: a Gaussian policy), tanh-squashed into MuJoCo's
+action box. The IQL paper and CORL decay the actor's learning rate with a cosine schedule over their 1M
+updates; ``IQLConfig.actor_schedule = "cosine"`` does so over this run's (``optimizer_groups``); the
+lesson recipe keeps the constant rate (every trial of the grids was trained so).
 """
 from __future__ import annotations
 
@@ -42,6 +43,11 @@ class IQL(nn.Module):
         self.q1_target = copy.deepcopy(self.q1).requires_grad_(False)
         self.q2_target = copy.deepcopy(self.q2).requires_grad_(False)
         self.policy = mlp(cfg.obs_dim, h, n, cfg.act_dim, cfg.dropout, tanh=True)
+
+    def optimizer_groups(self) -> list[dict]:
+        """V and the twin Q at the training rate; the policy too, with ``iql.actor_schedule``."""
+        return [{"params": list(self.v.parameters()) + list(self.q1.parameters()) + list(self.q2.parameters())},
+                {"params": list(self.policy.parameters()), "schedule": self.iql.actor_schedule}]
 
     def value(self, states: torch.Tensor) -> torch.Tensor:
         return self.v(states).squeeze(-1)

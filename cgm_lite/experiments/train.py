@@ -16,31 +16,48 @@ what it needs at test time (state statistics, the predictor, the return target).
 from __future__ import annotations
 
 import io
+import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
-from cgm_lite.config import TrainConfig
-from cgm_lite.utils import atomic_write_bytes, progress_bar
+from cgm_lite.config import SCHEDULES, RunConfig, TrainConfig
+from cgm_lite.utils import atomic_write_bytes, check_arg, progress_bar
 
 CHECKPOINT_FORMAT = "cgm_lite-checkpoint-3"  # 3: every algorithm of the registry, learning curves
+
+
+def cosine_factor(step: int, steps: int) -> float:
+    """The cosine schedule's factor on a learning rate after ``step`` of ``steps`` updates:
+    (1 + cos(pi t / T)) / 2, from 1 to 0 at t = T (and 0 after; torch's CosineAnnealingLR, eta_min 0)."""
+    return 0.5 * (1.0 + math.cos(math.pi * min(step, steps) / max(steps, 1)))
 
 
 def make_optimizer(model: torch.nn.Module, cfg: TrainConfig):
     """AdamW with the paper's betas and weight decay, and a linear warm-up to ``cfg.lr``.
 
     A model with several networks may say how their learning rates relate: ``model.optimizer_groups()``
-    returns ``[{"params": ..., "lr_scale": 0.1}, ...]`` (CQL's slower actor); the default is one group.
+    returns ``[{"params": ..., "lr_scale": 0.1, "schedule": "cosine"}, ...]`` (CQL's slower actor; IQL's
+    decaying one): a group's rate is ``cfg.lr`` x its scale x the warm-up, and x :func:`cosine_factor` over
+    ``cfg.steps`` for a "cosine" group. The default is one constant group.
     """
     groups = model.optimizer_groups() if hasattr(model, "optimizer_groups") else [{"params": model.parameters()}]
+    for g in groups:
+        check_arg("schedule", g.get("schedule", "constant"), choices=SCHEDULES)
+    schedules = [g.get("schedule", "constant") for g in groups]
     groups = [{"params": list(g["params"]), "lr": cfg.lr * g.get("lr_scale", 1.0)} for g in groups]
     # fused: one kernel over all the weights (the same update as the per-tensor loop, to rounding; ~4x less
     # time in the optimiser step at the lesson size here, benchmarks/bench_throughput.py)
     opt = torch.optim.AdamW(groups, lr=cfg.lr, betas=cfg.betas, weight_decay=cfg.weight_decay, fused=True)
     warm = max(cfg.warmup_steps, 1)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: min(1.0, (s + 1) / warm))
+
+    def factor(schedule: str):
+        if schedule == "cosine":
+            return lambda s: min(1.0, (s + 1) / warm) * cosine_factor(s, cfg.steps)
+        return lambda s: min(1.0, (s + 1) / warm)
+    sched = torch.optim.lr_scheduler.LambdaLR(opt, [factor(s) for s in schedules])
     return opt, sched
 
 
@@ -115,13 +132,17 @@ RESUMABLE_CHANGES = {("train", "steps"), ("train", "checkpoint_every"), ("train"
 def check_same_settings(saved: dict, given: dict, ckpt) -> None:
     """Refuse to resume a run with other settings, other data or another evaluation than it started with
     (``saved`` and ``given``: the checkpoint's ``extra`` and this call's). A longer run is allowed; any
-    other change is refused, also in a section the algorithm does not read (the check does not guess)."""
+    other change is refused, also in a section the algorithm does not read (the check does not guess).
+    A setting the checkpoint does not record was added to the code after it was written: the run had
+    that setting's default (``RunConfig.from_dict`` reads it so), so only another value is a change."""
     diffs = []
     run_s, run_g = saved.get("run_config") or {}, given.get("run_config") or {}
+    defaults = RunConfig().to_dict()
     for sec, fields_ in run_g.items():
         if isinstance(fields_, dict) and isinstance(run_s.get(sec), dict):
-            diffs += [f"{sec}.{k}: {run_s[sec].get(k)!r} in the checkpoint, {v!r} now" for k, v in fields_.items()
-                      if (sec, k) not in RESUMABLE_CHANGES and run_s[sec].get(k) != v]
+            had = defaults.get(sec, {}) | run_s[sec]
+            diffs += [f"{sec}.{k}: {had.get(k)!r} in the checkpoint, {v!r} now" for k, v in fields_.items()
+                      if (sec, k) not in RESUMABLE_CHANGES and had.get(k) != v]
     for key in ("dataset_fingerprint", "dataset_arrays", "evaluation"):  # each: where both record it
         if key in saved and key in given and saved[key] != given[key]:
             diffs.append(f"{key}: {saved[key]!r} in the checkpoint, {given[key]!r} now")
