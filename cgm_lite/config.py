@@ -174,7 +174,8 @@ class MLPConfig:
 
 @dataclass(frozen=True)
 class IQLConfig:
-    """Implicit Q-Learning (Kostrikov et al. 2022), its MuJoCo settings (CORL's hopper configs)."""
+    """Implicit Q-Learning (Kostrikov et al. 2022): the IQL paper's MuJoCo settings (CORL's hopper-medium config
+    has the same but for its Polyak rate, 0.001)."""
     expectile: float = 0.7              # IQL's tau: the expectile of Q(s, a) that V(s) fits (same loss as Eq. 4)
     beta: float = 3.0                   # inverse temperature of the advantage weights exp(beta * (Q - V))
     max_weight: float = 100.0           # the weights are clipped here

@@ -12,7 +12,9 @@ learning curve (the grid's: an evaluation every 2,500 updates, 10 episodes, rese
 - ``beta 1``: advantage weights exp(1 x A) instead of exp(3 x A) (less weight on the few best actions).
 
 The recipe's runs are the grid's trials again (same seed, data and code path): ``same_as_table3`` says
-whether their curve came out equal to the stored trial's. Each run trains in
+whether their curve came out equal to the stored trial's; ``weights`` where the final network's advantage
+weights fall (:func:`weight_summary`) (``results.diagnosis_markdown`` tabulates the
+store for README). Each run trains in
 ``cache/iql_diagnosis/<variant>__seed<s>/`` and resumes from there; the store
 (data/results/iql_diagnosis.json) is written after each run, and a run already in it is skipped.
 
@@ -25,10 +27,14 @@ import json
 from pathlib import Path
 
 import numpy as np
+import torch
 
+from cgm_lite.advantage.value import act_reward_scale
 from cgm_lite.config import preset
 from cgm_lite.data import load_dataset
-from cgm_lite.experiments.pipeline import dataset_arrays_hash, train_agent
+from cgm_lite.data.transitions import TransitionSampler
+from cgm_lite.experiments.pipeline import dataset_arrays_hash, load_agent, train_agent
+from cgm_lite.experiments.results import IQL_DIAGNOSIS_FILE
 from cgm_lite.utils import Stopwatch, write_result
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -45,6 +51,23 @@ VARIANTS = {
 def slug(variant: str) -> str:
     """The run folder's name of a variant: 'cosine actor lr' -> 'cosine-actor-lr'."""
     return variant.replace(" ", "-")
+
+
+def weight_summary(agent, ds) -> dict:
+    """Where a trained IQL agent's advantage weights exp(beta A), clipped at max_weight (the policy loss's),
+    fall on the whole dataset: the share of their sum on the expert half (the recipe's second segment), the
+    share carried by the top 1 % of transitions, and the fraction at the clip."""
+    m = agent.model
+    scale = m.iql.reward_scale
+    sampler = TransitionSampler(ds, 0, agent.normalizer, act_reward_scale(ds) if scale == "act" else float(scale))
+    with torch.no_grad():
+        _, adv = m.value_loss(sampler.batch(np.arange(len(ds))))
+        w = torch.exp(m.iql.beta * adv).clamp(max=m.iql.max_weight).double().numpy()
+    n_medium = ds.meta["segments"][0][1]
+    top = np.sort(w)[::-1][:max(1, len(w) // 100)]
+    return {"expert_share": round(float(w[n_medium:].sum() / w.sum()), 3),
+            "top_1pct_share": round(float(top.sum() / w.sum()), 3),
+            "at_clip": round(float(np.mean(w >= m.iql.max_weight)), 4)}
 
 
 def same_as_table3(curve: list[dict], seed: int, arrays: str, results=ROOT / "data" / "results" / "table3") -> bool | None:
@@ -66,7 +89,7 @@ def main(argv=None) -> int:
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), metavar="VARIANT")
     ap.add_argument("--updates", type=int, default=20_000)
     ap.add_argument("--cache", type=Path, default=ROOT / "cache" / "iql_diagnosis")
-    ap.add_argument("--out", type=Path, default=ROOT / "data" / "results" / "iql_diagnosis.json")
+    ap.add_argument("--out", type=Path, default=IQL_DIAGNOSIS_FILE)
     args = ap.parse_args(argv)
     unknown = [v for v in args.variants if v not in VARIANTS]
     if unknown:
@@ -90,7 +113,8 @@ def main(argv=None) -> int:
                               progress=False, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
             curve = [{"step": p["step"], "normalized_mean": round(p["normalized_mean"], 3)} for p in res.curve]
             scores = [p["normalized_mean"] for p in curve]
-            store["runs"].append(key | {"changes": VARIANTS[variant], "curve": curve,
+            weights = weight_summary(load_agent(args.cache / f"{slug(variant)}__seed{seed}" / "checkpoint.pt"), ds)
+            store["runs"].append(key | {"changes": VARIANTS[variant], "curve": curve, "weights": weights,
                                         "peak": round(max(scores), 3), "last": round(scores[-1], 3),
                                         "same_as_table3": same_as_table3(res.curve, seed, arrays) if variant == "recipe" else None,
                                         "times": clock.times()})
@@ -100,10 +124,18 @@ def main(argv=None) -> int:
                                     "runs": store["runs"]})
             print(f"{variant:16s} seed {seed}: peak {max(scores):5.1f}, last {scores[-1]:5.1f}  "
                   f"{' '.join(f'{s:.0f}' for s in scores)}", flush=True)
+    for r in store["runs"]:  # runs stored before the weights were recorded: from their cached network
+        ck = args.cache / f"{slug(r['variant'])}__seed{r['seed']}" / "checkpoint.pt"
+        if "weights" not in r and r["dataset_arrays"] == arrays and ck.exists() and \
+                load_agent(ck).info["steps"] == r["updates"]:
+            r["weights"] = weight_summary(load_agent(ck), ds)
+            write_result(args.out, json.loads(args.out.read_text()) | {"runs": store["runs"]})
     rows = [r for r in store["runs"] if r["dataset_arrays"] == arrays]
     for variant in dict.fromkeys(r["variant"] for r in rows):
         last = [r["last"] for r in rows if r["variant"] == variant]
-        print(f"{variant:16s} last point {np.mean(last):5.1f} over {len(last)} seed(s)", flush=True)
+        top = [r["weights"]["top_1pct_share"] for r in rows if r["variant"] == variant and "weights" in r]
+        print(f"{variant:16s} last point {np.mean(last):5.1f} over {len(last)} seed(s); the top 1 % of "
+              f"transitions carry {', '.join(f'{t:.0%}' for t in top) or '?'} of the final weights", flush=True)
     return 0
 
 

@@ -1,5 +1,5 @@
 """Print the README's tables (datasets, behaviour policies, shipped checkpoints, the experiments, the
-test-time-ask probe, the rollouts' posture, the mazes) from the committed cards and the results store.
+test-time-ask probe, the rollouts' posture, the IQL diagnosis, the mazes) from the committed cards and the results store.
 
     python scripts/readme_tables.py
 """
@@ -129,6 +129,11 @@ def posture_table() -> str:
     return R.posture_markdown(json.loads(R.POSTURE_FILE.read_text()))
 
 
+def iql_diagnosis_table() -> str:
+    """IQL on halfcheetah-medium-expert, the recipe against one change at a time (scripts/iql_diagnosis.py)."""
+    return R.diagnosis_markdown(json.loads(R.IQL_DIAGNOSIS_FILE.read_text()))
+
+
 def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
     """The maze grids' success rates and scores (notebook 09 shows the same tables), and their compute."""
     out = []
@@ -141,5 +146,5 @@ def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
 
 
 if __name__ == "__main__":
-    print(dataset_table(), dataset_arrays_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), probe_table(), posture_table(), maze_tables(), sep="\n\n")
+    print(dataset_table(), dataset_arrays_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), probe_table(), posture_table(), iql_diagnosis_table(), maze_tables(), sep="\n\n")
     sys.exit(0)

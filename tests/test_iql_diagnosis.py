@@ -44,6 +44,8 @@ def test_main_writes_each_run_once_and_skips_what_the_store_holds(mod, tmp_path,
     monkeypatch.setattr(mod, "load_dataset", lambda name, progress: SimpleNamespace(name=name))
     monkeypatch.setattr(mod, "dataset_arrays_hash", lambda ds: "arrays")
     monkeypatch.setattr(mod, "train_agent", fake_train)
+    monkeypatch.setattr(mod, "load_agent", lambda path: SimpleNamespace(path=path))
+    monkeypatch.setattr(mod, "weight_summary", lambda agent, ds: {"from": agent.path.parent.name, "top_1pct_share": 0.5})
     out = tmp_path / "d.json"
     args = ["--seeds", "0", "1", "--variants", "beta 1", "recipe", "--updates", "5000", "--out", str(out),
             "--cache", str(tmp_path / "cache")]
@@ -54,6 +56,7 @@ def test_main_writes_each_run_once_and_skips_what_the_store_holds(mod, tmp_path,
     assert [(r["variant"], r["seed"], r["peak"], r["last"]) for r in runs] == \
         [("beta 1", 0, 40.0, 10.0), ("beta 1", 1, 41.0, 10.0), ("recipe", 0, 40.0, 30.0), ("recipe", 1, 41.0, 30.0)]
     assert runs[0]["changes"] == {"iql": {"beta": 1.0}} and runs[0]["same_as_table3"] is None
+    assert runs[3]["weights"]["from"] == "recipe__seed1"  # the run's own final network
     assert mod.main(args) == 0 and len(trained) == 4  # all in the store: nothing trained again
     assert mod.main(args[:-4] + ["--updates", "7500", "--out", str(out), "--cache", str(tmp_path / "cache")]) == 0
     assert len(trained) == 8  # another length is another run (the same folder: train_agent resumes it)
@@ -68,3 +71,30 @@ def test_bad_input_is_refused_before_anything_runs(mod, tmp_path, capsys):
             mod.main(argv + ["--out", str(out)])
         assert said in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_weight_summary_by_hand(mod):
+    """200 transitions, the expert half the second 100: advantages 0 on the medium half (weight 1), ln 2 on
+    the expert half (weight 2) but for two at ln 10, clipped to max_weight 3."""
+    import numpy as np
+    import torch
+
+    from cgm_lite.config import IQLConfig
+    from cgm_lite.data.normalizer import ObsNormalizer
+    from tests.toys import toy_dataset
+    ds = toy_dataset(200)
+    ds.meta = {"segments": [["m.npz", 100], ["e.npz", 100]]}
+    adv = torch.zeros(200)
+    adv[100:], adv[150:152] = float(np.log(2.0)), float(np.log(10.0))
+    seen = []
+
+    def value_loss(batch):
+        seen.append(len(batch.states))
+        return None, adv
+    agent = SimpleNamespace(model=SimpleNamespace(iql=IQLConfig(beta=1.0, max_weight=3.0, reward_scale=1.0),
+                                                  value_loss=value_loss),
+                            normalizer=ObsNormalizer.identity(ds.obs_dim))
+    got = mod.weight_summary(agent, ds)
+    total = 100 * 1 + 98 * 2 + 2 * 3
+    assert seen == [200]  # the whole dataset in one batch
+    assert got == {"expert_share": round(202 / total, 3), "top_1pct_share": round(6 / total, 3), "at_clip": 0.01}

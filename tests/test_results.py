@@ -301,3 +301,21 @@ def test_posture_markdown_by_hand():
                         "-0.200 (-0.210 - -0.190) | -0.146 |")
     with pytest.raises(ValueError, match="at least one run"):
         R.posture_markdown({"runs": []})
+
+
+def test_diagnosis_markdown_by_hand():
+    store = {"runs": [{"variant": "recipe", "changes": {}, "seed": 0, "peak": 44.614, "last": 1.862,
+                       "curve": [{"step": 2500, "normalized_mean": 42.135}, {"step": 5000, "normalized_mean": 44.614}],
+                       "same_as_table3": True, "weights": {"expert_share": 0.599, "top_1pct_share": 0.297, "at_clip": 0.0028}},
+                      {"variant": "beta 1", "changes": {"iql": {"beta": 1.0}}, "seed": 1, "peak": 61.06, "last": -0.04,
+                       "curve": [{"step": 2500, "normalized_mean": 61.06}, {"step": 5000, "normalized_mean": -0.04}],
+                       "same_as_table3": None}]}
+    lines = R.diagnosis_markdown(store).splitlines()
+    assert len(lines) == 4 and lines[1] == "|---|---|---|---|---|---|---|---|---|---|"
+    assert lines[2] == "| recipe | none (the grids' recipe) | 0 | 42 45 | 44.6 | 1.9 | 60% | 30% | 0.3% | yes |"
+    # -0.04: no "-0"; no weights recorded: dashes
+    assert lines[3] == "| beta 1 | iql.beta = 1.0 | 1 | 61 0 | 61.1 | 0.0 | — | — | — | — |"
+    store["runs"][1]["curve"][0]["normalized_mean"] = 0.0  # a plain 0 stays "0"
+    assert R.diagnosis_markdown(store).splitlines()[3].startswith("| beta 1 | iql.beta = 1.0 | 1 | 0 0 |")
+    with pytest.raises(ValueError, match="at least one run"):
+        R.diagnosis_markdown({"runs": []})

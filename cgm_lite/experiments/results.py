@@ -29,6 +29,7 @@ __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score
 PUBLISHED_FILE = ROOT / "data" / "published.json"
 PROBE_FILE = RESULTS_ROOT / "ae_conditioning.json"  # what scripts/ae_conditioning.py writes
 POSTURE_FILE = RESULTS_ROOT / "rollout_posture.json"  # what scripts/rollout_posture.py writes
+IQL_DIAGNOSIS_FILE = RESULTS_ROOT / "iql_diagnosis.json"  # what scripts/iql_diagnosis.py writes
 
 CURVE_METRICS = {"normalized_mean": 1.0, "success_rate": 100.0}  # curve_stats' metrics and their scale
 
@@ -302,6 +303,40 @@ def probe_markdown(store: dict) -> str:
     if not held:
         lines.append("- no probe yet of a trial it was not chosen on")
     return "\n".join(lines) + "\n"
+
+
+def diagnosis_markdown(store: dict) -> str:
+    """A one-change-at-a-time store (``scripts/iql_diagnosis.py``, :data:`IQL_DIAGNOSIS_FILE`) as a table:
+    one row per variant and seed, in the store's order: what it changes, the learning curve (the score at
+    each evaluation, to 1), its peak and its last point (to 0.1), where the final network's advantage
+    weights fall (the expert half's share of their sum, the top 1 %'s share, the fraction at the clip; "—"
+    where not recorded), and for the recipe's runs whether they reproduced the stored grid trial."""
+    runs = store.get("runs") or []
+    if not runs:
+        raise ValueError("diagnosis_markdown needs a store with at least one run (scripts/iql_diagnosis.py "
+                         f"writes one to {IQL_DIAGNOSIS_FILE}); got {sorted(store)!r}")
+
+    def change(c: dict) -> str:
+        return ", ".join(f"{sec}.{k} = {v}" for sec, kv in c.items() for k, v in kv.items()) or "none (the grids' recipe)"
+
+    def n(x: float, digits: int) -> str:  # without a "-0" / "-0.0"
+        text = f"{x:.{digits}f}"
+        return text[1:] if text.startswith("-") and text.lstrip("-0.") == "" else text
+
+    def curve(points: list) -> str:
+        return " ".join(n(p["normalized_mean"], 0) for p in points)
+
+    def same(r: dict) -> str:
+        return {True: "yes", False: "no"}.get(r.get("same_as_table3"), "—")
+    def weights(r: dict) -> str:
+        w = r.get("weights")
+        return (f"{w['expert_share']:.0%} | {w['top_1pct_share']:.0%} | {w['at_clip']:.1%}" if w else "— | — | —")
+    lines = ["| variant | change | seed | score at each evaluation | peak | last | final weights: expert half's "
+             "share | top 1 %'s share | at the clip | same as the grid's trial |", "|---" * 10 + "|"]
+    lines += [f"| {r['variant']} | {change(r['changes'])} | {r['seed']} | "
+              f"{curve(r['curve'])} | {n(r['peak'], 1)} | {n(r['last'], 1)} | {weights(r)} | "
+              f"{same(r)} |" for r in runs]
+    return "\n".join(lines)
 
 
 def posture_markdown(store: dict) -> str:
