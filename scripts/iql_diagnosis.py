@@ -29,12 +29,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from cgm_lite.advantage.value import act_reward_scale
+from cgm_lite.advantage.value import reward_scale_for
 from cgm_lite.config import preset
 from cgm_lite.data import load_dataset
+from cgm_lite.data.regenerated import expert_start
 from cgm_lite.data.transitions import TransitionSampler
 from cgm_lite.experiments.pipeline import dataset_arrays_hash, load_agent, train_agent
-from cgm_lite.experiments.results import IQL_DIAGNOSIS_FILE
+from cgm_lite.experiments.results import IQL_DIAGNOSIS_FILE, RESULTS_ROOT
 from cgm_lite.utils import Stopwatch, write_result
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,19 +59,18 @@ def weight_summary(agent, ds) -> dict:
     fall on the whole dataset: the share of their sum on the expert half (the recipe's second segment), the
     share carried by the top 1 % of transitions, and the fraction at the clip."""
     m = agent.model
-    scale = m.iql.reward_scale
-    sampler = TransitionSampler(ds, 0, agent.normalizer, act_reward_scale(ds) if scale == "act" else float(scale))
+    sampler = TransitionSampler(ds, 0, agent.normalizer, reward_scale_for(m.iql.reward_scale, ds))
     with torch.no_grad():
         _, adv = m.value_loss(sampler.batch(np.arange(len(ds))))
         w = torch.exp(m.iql.beta * adv).clamp(max=m.iql.max_weight).double().numpy()
-    n_medium = ds.meta["segments"][0][1]
+    n_medium = expert_start(ds)
     top = np.sort(w)[::-1][:max(1, len(w) // 100)]
     return {"expert_share": round(float(w[n_medium:].sum() / w.sum()), 3),
             "top_1pct_share": round(float(top.sum() / w.sum()), 3),
             "at_clip": round(float(np.mean(w >= m.iql.max_weight)), 4)}
 
 
-def same_as_table3(curve: list[dict], seed: int, arrays: str, results=ROOT / "data" / "results" / "table3") -> bool | None:
+def same_as_table3(curve: list[dict], seed: int, arrays: str, results=RESULTS_ROOT / "table3") -> bool | None:
     """Whether a recipe run's curve equals the stored table3 trial's (None: no such trial, or one trained on
     other arrays: nothing to compare with)."""
     path = Path(results) / f"{DATASET}__iql__seed{seed}.json"
@@ -109,11 +109,12 @@ def main(argv=None) -> int:
                 continue
             clock = Stopwatch()
             cfg = preset("lesson", "iql").override(VARIANTS[variant]).override({"train": {"steps": args.updates}})
-            res = train_agent(ds, "iql", cfg, seed=seed, out_dir=args.cache / f"{slug(variant)}__seed{seed}",
-                              progress=False, eval_every=EVAL_EVERY, eval_episodes=EVAL_EPISODES)
+            folder = args.cache / f"{slug(variant)}__seed{seed}"
+            res = train_agent(ds, "iql", cfg, seed=seed, out_dir=folder, progress=False, eval_every=EVAL_EVERY,
+                              eval_episodes=EVAL_EPISODES)
             curve = [{"step": p["step"], "normalized_mean": round(p["normalized_mean"], 3)} for p in res.curve]
             scores = [p["normalized_mean"] for p in curve]
-            weights = weight_summary(load_agent(args.cache / f"{slug(variant)}__seed{seed}" / "checkpoint.pt"), ds)
+            weights = weight_summary(load_agent(folder / "checkpoint.pt"), ds)
             store["runs"].append(key | {"changes": VARIANTS[variant], "curve": curve, "weights": weights,
                                         "peak": round(max(scores), 3), "last": round(scores[-1], 3),
                                         "same_as_table3": same_as_table3(res.curve, seed, arrays) if variant == "recipe" else None,
@@ -124,12 +125,6 @@ def main(argv=None) -> int:
                                     "runs": store["runs"]})
             print(f"{variant:16s} seed {seed}: peak {max(scores):5.1f}, last {scores[-1]:5.1f}  "
                   f"{' '.join(f'{s:.0f}' for s in scores)}", flush=True)
-    for r in store["runs"]:  # runs stored before the weights were recorded: from their cached network
-        ck = args.cache / f"{slug(r['variant'])}__seed{r['seed']}" / "checkpoint.pt"
-        if "weights" not in r and r["dataset_arrays"] == arrays and ck.exists() and \
-                load_agent(ck).info["steps"] == r["updates"]:
-            r["weights"] = weight_summary(load_agent(ck), ds)
-            write_result(args.out, json.loads(args.out.read_text()) | {"runs": store["runs"]})
     rows = [r for r in store["runs"] if r["dataset_arrays"] == arrays]
     for variant in dict.fromkeys(r["variant"] for r in rows):
         last = [r["last"] for r in rows if r["variant"] == variant]

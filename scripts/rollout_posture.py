@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from cgm_lite.data import load_dataset
-from cgm_lite.data.regenerated import parse_name
+from cgm_lite.data.regenerated import expert_start, parse_name
 from cgm_lite.experiments.pipeline import EVAL_SEED, dataset_arrays_hash, load_agent, made_on_other_data
 from cgm_lite.experiments.results import POSTURE_FILE
 from cgm_lite.experiments.rollout import evaluate
@@ -80,7 +80,8 @@ def data_posture(ds) -> dict:
     slices = ds.episode_slices()
     out = posture([ds.qpos[s] for s in slices])
     if parse_name(ds.name)[1] == "medium-expert":
-        (medium, n_medium), (expert, _) = ds.meta["segments"]
+        (medium, _), (expert, _) = ds.meta["segments"]
+        n_medium = expert_start(ds)
         out["parts"] = {f"medium ({medium})": posture([ds.qpos[s] for s in slices if s.start < n_medium]),
                         f"expert ({expert})": posture([ds.qpos[s] for s in slices if s.start >= n_medium])}
     return out

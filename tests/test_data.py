@@ -94,3 +94,13 @@ def test_cli_reports_bad_name_without_traceback():
                        capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "error: unknown dataset 'walker-medium'" in p.stderr
     assert "Traceback" not in p.stderr
+
+
+def test_expert_start_is_where_the_recipe_puts_the_expert_part():
+    from tests.toys import toy_dataset
+    ds = toy_dataset(100)
+    ds.name, ds.meta = "hopper-medium-expert", {"segments": [["m.npz", 60], ["e.npz", 40]]}
+    assert data.expert_start(ds) == 60
+    ds.name = "hopper-medium-replay"
+    with pytest.raises(ValueError, match="hopper-medium-replay is a medium-replay dataset: only a medium-expert"):
+        data.expert_start(ds)

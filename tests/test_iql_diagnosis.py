@@ -83,7 +83,7 @@ def test_weight_summary_by_hand(mod):
     from cgm_lite.data.normalizer import ObsNormalizer
     from tests.toys import toy_dataset
     ds = toy_dataset(200)
-    ds.meta = {"segments": [["m.npz", 100], ["e.npz", 100]]}
+    ds.name, ds.meta = "halfcheetah-medium-expert", {"segments": [["m.npz", 100], ["e.npz", 100]]}
     adv = torch.zeros(200)
     adv[100:], adv[150:152] = float(np.log(2.0)), float(np.log(10.0))
     seen = []

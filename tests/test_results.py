@@ -319,3 +319,8 @@ def test_diagnosis_markdown_by_hand():
     assert R.diagnosis_markdown(store).splitlines()[3].startswith("| beta 1 | iql.beta = 1.0 | 1 | 0 0 |")
     with pytest.raises(ValueError, match="at least one run"):
         R.diagnosis_markdown({"runs": []})
+
+
+def test_plain_drops_the_sign_of_a_zero_only():
+    assert [R.plain(x, 1) for x in (-0.04, -0.0, 0.04, -0.06, -10.04, 3.25)] == ["0.0", "0.0", "0.0", "-0.1", "-10.0", "3.2"]
+    assert [R.plain(x, 0) for x in (-0.4, -0.6, 0.0, 44.6)] == ["0", "-1", "0", "45"]

@@ -130,6 +130,15 @@ def test_act_reward_scale():
         V.act_reward_scale(one_step_dataset(np.ones(4)))
 
 
+def test_reward_scale_for_reads_act_as_the_datasets_and_a_number_as_itself():
+    obs = np.zeros((4, 1), np.float32)
+    ds = OfflineDataset(observations=obs, actions=np.zeros((4, 1)), rewards=[1, 1, 5, 0],
+                        next_observations=obs, terminals=[0, 1, 1, 0], timeouts=[0, 0, 0, 1])
+    assert V.reward_scale_for("act", ds) == pytest.approx(1000 / 5)  # returns 2, 5, 0
+    assert V.reward_scale_for(1, ds) == 1.0 and isinstance(V.reward_scale_for(1, ds), float)
+    assert V.reward_scale_for(0.25, ds) == 0.25
+
+
 # ----------------------------------------------------------------------------- fitting
 
 SMALL = dict(steps=400, batch_size=64, hidden=32, n_layers=2, lr=3e-3, reward_scale=1.0)

@@ -34,6 +34,12 @@ def act_reward_scale(dataset: OfflineDataset) -> float:
     return 1000.0 / spread
 
 
+def reward_scale_for(setting: float | str, dataset: OfflineDataset) -> float:
+    """The factor a ``reward_scale`` setting means on ``dataset``: "act" -> :func:`act_reward_scale`, a
+    number -> itself."""
+    return act_reward_scale(dataset) if setting == "act" else float(setting)
+
+
 class ValueNet(StateMLP):
     """V_psi(s) of Eq. 4: a 3-layer MLP on z-scored observations."""
     kind = "value"
@@ -70,7 +76,7 @@ def fit_value(dataset: OfflineDataset, cfg: ValueConfig = ValueConfig(), seed: i
         raise ValueError(f"dataset must be an OfflineDataset, got {type(dataset).__name__}")
     if not isinstance(cfg, ValueConfig):
         raise ValueError(f"cfg must be a ValueConfig, got {type(cfg).__name__}")
-    reward_scale = act_reward_scale(dataset) if cfg.reward_scale == "act" else float(cfg.reward_scale)
+    reward_scale = reward_scale_for(cfg.reward_scale, dataset)
     torch.manual_seed(seed)
     model = ValueNet(normalizer or ObsNormalizer.from_dataset(dataset), cfg.hidden, cfg.n_layers,
                      reward_scale, cfg.gamma)

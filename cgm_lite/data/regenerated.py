@@ -128,6 +128,16 @@ def recipe(name: str, size: int | None = None, seed: int = 0) -> dict:
             .hexdigest()[:12]}
 
 
+def expert_start(ds: OfflineDataset) -> int:
+    """Where the expert part of a medium-expert dataset begins: its recipe puts the medium policy's
+    transitions first (``meta["segments"]``), each part's episodes inside it. Refused for another level."""
+    level = parse_name(ds.name)[1]
+    if level != "medium-expert":
+        raise ValueError(f"{ds.name} is a {level} dataset: only a medium-expert one has a medium and an expert part")
+    (_, n_medium), _ = ds.meta["segments"]
+    return int(n_medium)
+
+
 def collect(env_id: str, policy: BehaviourPolicy | None, n: int, seed: int, n_envs: int = 8,
             progress=None) -> dict[str, np.ndarray]:
     """``n`` transitions of ``policy`` (stochastic; ``None`` = uniform random actions) in ``n_envs`` envs.

@@ -19,7 +19,7 @@ import torch
 
 from cgm_lite.advantage.gae import AEDataset, relabel, returns_to_go
 from cgm_lite.advantage.predictor import Predictor, fit_predictor
-from cgm_lite.advantage.value import act_reward_scale, fit_value
+from cgm_lite.advantage.value import fit_value, reward_scale_for
 from cgm_lite.agents.registry import algo_spec, build_model
 from cgm_lite.agents.rvs import average_rewards_to_go, target_omega
 from cgm_lite.config import DEFAULT_PRESET, RunConfig, preset
@@ -179,8 +179,7 @@ def train_agent(dataset, algo: str, cfg: RunConfig | None = None, seed: int = 0,
         sampler = WindowSampler(dataset, cond=cond, context=cfg.model.context, seed=seed, normalizer=normalizer)
     else:
         scale = getattr(getattr(cfg, spec.section), "reward_scale", 1.0) if spec.section else 1.0
-        scale = act_reward_scale(dataset) if scale == "act" else float(scale)
-        sampler = TransitionSampler(dataset, seed, normalizer, scale, cond)
+        sampler = TransitionSampler(dataset, seed, normalizer, reward_scale_for(scale, dataset), cond)
     torch.manual_seed(seed)
     model = build_model(algo, cfg, dataset.obs_dim, dataset.act_dim)
     if spec.conditioning == "avg-rtg":  # RvS: omega enters the MLP divided by its spread in the data

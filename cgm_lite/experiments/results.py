@@ -305,6 +305,12 @@ def probe_markdown(store: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plain(x: float, digits: int) -> str:
+    """``x`` to ``digits`` decimals, a value that rounds to zero without its minus sign ("0.0", not "-0.0")."""
+    text = f"{x:.{digits}f}"
+    return text[1:] if text.startswith("-") and text.lstrip("-0.") == "" else text
+
+
 def diagnosis_markdown(store: dict) -> str:
     """A one-change-at-a-time store (``scripts/iql_diagnosis.py``, :data:`IQL_DIAGNOSIS_FILE`) as a table:
     one row per variant and seed, in the store's order: what it changes, the learning curve (the score at
@@ -319,22 +325,19 @@ def diagnosis_markdown(store: dict) -> str:
     def change(c: dict) -> str:
         return ", ".join(f"{sec}.{k} = {v}" for sec, kv in c.items() for k, v in kv.items()) or "none (the grids' recipe)"
 
-    def n(x: float, digits: int) -> str:  # without a "-0" / "-0.0"
-        text = f"{x:.{digits}f}"
-        return text[1:] if text.startswith("-") and text.lstrip("-0.") == "" else text
-
     def curve(points: list) -> str:
-        return " ".join(n(p["normalized_mean"], 0) for p in points)
+        return " ".join(plain(p["normalized_mean"], 0) for p in points)
 
     def same(r: dict) -> str:
         return {True: "yes", False: "no"}.get(r.get("same_as_table3"), "—")
+
     def weights(r: dict) -> str:
         w = r.get("weights")
         return (f"{w['expert_share']:.0%} | {w['top_1pct_share']:.0%} | {w['at_clip']:.1%}" if w else "— | — | —")
     lines = ["| variant | change | seed | score at each evaluation | peak | last | final weights: expert half's "
              "share | top 1 %'s share | at the clip | same as the grid's trial |", "|---" * 10 + "|"]
     lines += [f"| {r['variant']} | {change(r['changes'])} | {r['seed']} | "
-              f"{curve(r['curve'])} | {n(r['peak'], 1)} | {n(r['last'], 1)} | {weights(r)} | "
+              f"{curve(r['curve'])} | {plain(r['peak'], 1)} | {plain(r['last'], 1)} | {weights(r)} | "
               f"{same(r)} |" for r in runs]
     return "\n".join(lines)
 
@@ -351,14 +354,11 @@ def posture_markdown(store: dict) -> str:
         raise ValueError("posture_markdown needs a posture store with at least one run (scripts/rollout_posture.py "
                          f"writes one to {POSTURE_FILE}); got {sorted(store)!r}")
 
-    def m(x: float) -> str:  # to 0.1, without a "-0.0"
-        return f"{x:.1f}".replace("-0.0", "0.0")
-
     def row(name: str, seeds: str, score: str, p: dict) -> str:
         lean = (f"{p['opening_lean_mean']:.3f} ({p['opening_lean_min']:.3f} - {p['opening_lean_max']:.3f})"
                 if "opening_lean_mean" in p else "—")
-        return (f"| {name} | {seeds} | {score} | {m(p['distance_mean'])} ({m(p['distance_min'])} - "
-                f"{m(p['distance_max'])}) | {p['still']} of {p['episodes']} | {p['on_back']} | {p['pitch_mean']:.2f} "
+        return (f"| {name} | {seeds} | {score} | {plain(p['distance_mean'], 1)} ({plain(p['distance_min'], 1)} - "
+                f"{plain(p['distance_max'], 1)}) | {p['still']} of {p['episodes']} | {p['on_back']} | {p['pitch_mean']:.2f} "
                 f"({p['pitch_min']:.2f} - {p['pitch_max']:.2f}) | {lean} | {p['rootz_mean']:.3f} |")
     lines = ["| trial or data | reset seeds | score | distance (m): mean (min - max) | stood still | on its back | "
              "pitch (rad): mean (min - max) | opening lean (rad): mean (min - max) | root z |", "|---" * 9 + "|"]

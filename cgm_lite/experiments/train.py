@@ -44,9 +44,7 @@ def make_optimizer(model: torch.nn.Module, cfg: TrainConfig):
     ``cfg.steps`` for a "cosine" group. The default is one constant group.
     """
     groups = model.optimizer_groups() if hasattr(model, "optimizer_groups") else [{"params": model.parameters()}]
-    for g in groups:
-        check_arg("schedule", g.get("schedule", "constant"), choices=SCHEDULES)
-    schedules = [g.get("schedule", "constant") for g in groups]
+    schedules = [check_arg("schedule", g.get("schedule", "constant"), choices=SCHEDULES) for g in groups]
     groups = [{"params": list(g["params"]), "lr": cfg.lr * g.get("lr_scale", 1.0)} for g in groups]
     # fused: one kernel over all the weights (the same update as the per-tensor loop, to rounding; ~4x less
     # time in the optimiser step at the lesson size here, benchmarks/bench_throughput.py)
@@ -54,9 +52,8 @@ def make_optimizer(model: torch.nn.Module, cfg: TrainConfig):
     warm = max(cfg.warmup_steps, 1)
 
     def factor(schedule: str):
-        if schedule == "cosine":
-            return lambda s: min(1.0, (s + 1) / warm) * cosine_factor(s, cfg.steps)
-        return lambda s: min(1.0, (s + 1) / warm)
+        cosine = schedule == "cosine"
+        return lambda s: min(1.0, (s + 1) / warm) * (cosine_factor(s, cfg.steps) if cosine else 1.0)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, [factor(s) for s in schedules])
     return opt, sched
 
