@@ -107,15 +107,21 @@ def checkpoint_table() -> str:
 
 def experiment_tables() -> str:
     """Table 3 beside the published numbers (its cgm-noae column is ablation I), for the fp32 grid and the
-    earlier bf16 one, and the compute the grids took."""
+    earlier bf16 one, the per-env averages (Tables 6 / 7) of the fp32 grid and of ablation II, and the
+    compute the grids took."""
     out = []
     for name in ("table3", "table3_bf16", "ablation2"):
         spec = R.load_spec(ROOT / "experiments" / f"{name}.toml")
         res = R.load_results(spec)
         cpu = sum(r["times"]["train_cpu_seconds"] for r in res.values()) / 3600
-        out.append(f"{name}: {len(res)} trials finished, {cpu:.1f} CPU-hours of training")
+        out.append(f"{name}: {len(res)} trial{'' if len(res) == 1 else 's'} finished, {cpu:.1f} CPU-hours of training")
         if name.startswith("table3") and res:
             out.append(R.table3_markdown(spec))
+        if name != "table3_bf16" and res:
+            out.append(f"{name} per env, the mean over its three datasets of each dataset's mean over seeds "
+                       f"(the paper's Table {6 if name == 'table3' else 7}; — while a dataset has none; bold: "
+                       "the best of the row)")
+            out.append(R.env_markdown(spec))
     return "\n\n".join(out)
 
 

@@ -83,6 +83,20 @@ def test_env_averages_need_every_dataset_of_the_env(store):
         R.env_averages(spec, "iql", root)
 
 
+def test_env_markdown_is_table_6_for_every_column(store):
+    spec, root = store
+    lines = R.env_markdown(spec, root).splitlines()
+    assert lines[:2] == ["| env | cgm | dt |", "|---|---|---|"]
+    # hopper: cgm (30 + 3) / 2, dt lacks medium-replay; walker2d: only dt (8); "all" needs every env
+    assert lines[2:] == ["| hopper | **16.5** | — |", "| walker2d | — | **8.0** |", "| all | — | — |"]
+    folder = root / spec.name
+    write(folder, "hopper-medium-replay", "dt", 0, [4.0, 6.0])   # dt hopper: (50 + 6) / 2 = 28
+    write(folder, "walker2d-medium", "cgm", 0, [9.0, 0.5])       # cgm walker2d: 0.5
+    lines = R.env_markdown(spec, root).splitlines()
+    assert lines[2:] == ["| hopper | 16.5 | **28.0** |", "| walker2d | 0.5 | **8.0** |",
+                         "| all | 8.5 | **18.0** |"]
+
+
 def test_best_per_row_marks_ties_and_skips_missing():
     assert R.best_per_row({"a": 1.0, "b": 3.0, "c": 3.0, "d": None}) == {"b", "c"}
     assert R.best_per_row({"a": None}) == set()

@@ -5,6 +5,7 @@
     R.table3_markdown(spec)                   # Table 3: ours (mean +- std over seeds) beside published
     R.curve_stats(R.load_results(spec), "walker2d-medium-replay", "cgm")   # Fig. 6: mean / std per step
     R.env_averages(spec, "cgm-noae")          # Table 6 / 7: the average over each env's datasets
+    R.env_markdown(spec)                      # ... for every column of the grid, as one table
     R.paired_scores(R.load_spec("experiments/table3_bf16.toml"), spec)   # the trials two grids share
 
 Everything here reads ``data/results/<spec>/`` (what :mod:`cgm_lite.experiments.grid` writes) and
@@ -24,7 +25,7 @@ from cgm_lite.experiments.grid import (GROWABLE, RESULTS_ROOT, GridSpec, Trial, 
 from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
-           "best_per_row", "table3_markdown", "success_markdown", "paired_scores", "probe_markdown"]
+           "best_per_row", "table3_markdown", "env_markdown", "success_markdown", "paired_scores", "probe_markdown"]
 
 PUBLISHED_FILE = ROOT / "data" / "published.json"
 PROBE_FILE = RESULTS_ROOT / "ae_conditioning.json"  # what scripts/ae_conditioning.py writes
@@ -183,6 +184,26 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
     if mixed:
         lines.append("\n† its seeds trained on the arrays of more than one kind of processor: one recipe, slightly "
                      "different data (README, \"One recipe, other processors\")")
+    return "\n".join(lines) + "\n"
+
+
+def env_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str:
+    """The Table 6 / 7 analogue for every column of a grid: one row per env, each cell
+    :func:`env_averages` (the mean over the env's datasets of the seed-mean score; "—" while a dataset has
+    no finished trial), the best of each row in bold; a last row "all" averages the env rows (none while
+    one is missing)."""
+    cells = cell_scores(spec, results_root)
+    columns = list(dict.fromkeys(c for _, c in cells))
+    avgs = {c: env_averages(spec, c, results_root) for c in columns}
+    envs = list(avgs[columns[0]])
+    rows = [(env, {c: avgs[c][env]["mean"] for c in columns}) for env in envs]
+    rows.append(("all", {c: (None if any(avgs[c][e]["mean"] is None for e in envs)
+                             else float(np.mean([avgs[c][e]["mean"] for e in envs]))) for c in columns}))
+    lines = ["| env | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    for env, row in rows:
+        best = best_per_row({c: (None if v is None else round(v, 1)) for c, v in row.items()})
+        text = ["—" if v is None else f"{v:.1f}" for v in row.values()]
+        lines.append(f"| {env} | " + " | ".join(f"**{t}**" if c in best else t for c, t in zip(row, text)) + " |")
     return "\n".join(lines) + "\n"
 
 
