@@ -97,6 +97,35 @@ def test_env_markdown_is_table_6_for_every_column(store):
                          "| all | 8.5 | **18.0** |"]
 
 
+def test_the_full_model_beside_the_ablation_variants(store):
+    spec, root = store   # the "table3" of the test: cgm, dt on three datasets, seeds 0, 1
+    ab = G.spec_from_dict({"datasets": ["hopper-medium", "hopper-medium-replay", "walker2d-medium"],
+                           "algos": ["cgm"], "variants": ["a", "b"], "seeds": [0], "updates": 20}, "ab")
+    (root / "ab").mkdir()
+    write(root / "ab", "hopper-medium", "cgm", 0, [1.0, 25.0], variant="a")
+    write(root / "ab", "hopper-medium-replay", "cgm", 0, [5.0], variant="a")
+    write(root / "ab", "hopper-medium", "cgm", 0, [15.0], variant="b")
+    full = R.full_model(ab, spec)
+    assert (full.name, full.algos, full.seeds, full.variants) == ("s", ("cgm",), (0,), ("full",))
+    # hopper: full seed 0 only (20 and 3, not seed 1's 40) -> 11.5; a (25 + 5) / 2 = 15; b lacks medium-replay
+    lines = R.env_markdown(ab, root, beside=full).splitlines()
+    assert lines[0] == "| env | cgm (s) | cgm-a | cgm-b |"
+    assert lines[2:] == ["| hopper | 11.5 | **15.0** | — |", "| walker2d | — | — | — |", "| all | — | — | — |"]
+    lines = R.table3_markdown(ab, root, published_path=None, beside=full).splitlines()
+    assert lines[0] == "| dataset | cgm (s) | cgm-a | cgm-b |"
+    assert lines[2] == "| hopper-medium | 20.0 (1/1) | **25.0 (1/1)** | 15.0 (1/1) |"
+    assert lines[4] == "| walker2d-medium | — | — | — |"
+    # grids that train differently, or a full grid without the seed asked for, are refused
+    plan = {k: v for k, v in ab.to_dict().items() if k != "name"}
+    longer = G.spec_from_dict({**plan, "updates": 40}, "ab")
+    with pytest.raises(ValueError, match=r"differ in updates \(40 / 20\)"):
+        R.full_model(longer, spec)
+    with pytest.raises(ValueError, match=r"grid 's' has no seeds \[5\] of grid 'ab'; its seeds: \[0, 1\]"):
+        R.full_model(G.spec_from_dict({**plan, "seeds": [5]}, "ab"), spec)
+    with pytest.raises(ValueError, match="column 'cgm' is in both grids"):
+        R.env_markdown(spec, root, beside=R.full_model(spec, spec))
+
+
 def test_best_per_row_marks_ties_and_skips_missing():
     assert R.best_per_row({"a": 1.0, "b": 3.0, "c": 3.0, "d": None}) == {"b", "c"}
     assert R.best_per_row({"a": None}) == set()
