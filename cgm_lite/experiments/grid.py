@@ -505,7 +505,9 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
                 took = time.time() - running.pop(t.id)
                 try:
                     r = ray.get(ref)
-                    durations.append(took)
+                    whole, now = r["times"].get("train_seconds"), r["times"].get("this_call_seconds")
+                    # a resumed trial ran part of its updates here: its time scaled to the whole trial
+                    durations.append(took * whole / now if whole and now else took)
                     ran += 1
                     print(f"[grid] {t.id}: {r['score']['normalized_mean']:.1f} +- {r['score']['normalized_std']:.1f}"
                           f" after {r['updates']} updates ({took / 60:.1f} min)", flush=True)
