@@ -107,11 +107,9 @@ def checkpoint_table() -> str:
 
 def experiment_tables() -> str:
     """Table 3 beside the published numbers (its cgm-noae column is ablation I), for the fp32 grid and the
-    earlier bf16 one, the per-env averages (Tables 6 / 7) of the fp32 grid and of ablation II (the
-    variants per dataset and per env beside the full model, table3's cgm on the same seeds), and the
-    compute the grids took."""
+    earlier bf16 one, the per-env averages (Tables 6 / 7) of the fp32 grid and of ablation II (whose
+    variants are also shown per dataset, beside its full model), and the compute the grids took."""
     out = []
-    table3 = R.load_spec(ROOT / "experiments" / "table3.toml")
     for name in ("table3", "table3_bf16", "ablation2"):
         spec = R.load_spec(ROOT / "experiments" / f"{name}.toml")
         res = R.load_results(spec)
@@ -119,19 +117,15 @@ def experiment_tables() -> str:
         out.append(f"{name}: {len(res)} trial{'' if len(res) == 1 else 's'} finished, {cpu:.1f} CPU-hours of training")
         if name.startswith("table3") and res:
             out.append(R.table3_markdown(spec))
-        if name == "table3":
-            out.append(f"{name} per env, the mean over its three datasets of each dataset's mean over seeds "
-                       "(the paper's Table 6; — while a dataset has none; bold: the best of the row)")
-            out.append(R.env_markdown(spec))
         if name == "ablation2" and res:
-            full = R.full_model(spec, table3)
-            out.append(f"{name} per dataset, the last point (done/planned seeds), beside the full model "
-                       f"(`{full.name}`'s `cgm`, seed{'' if len(full.seeds) == 1 else 's'} "
-                       f"{', '.join(map(str, full.seeds))}; bold: the best of the row)")
-            out.append(R.table3_markdown(spec, published_path=None, beside=full))
-            out.append(f"{name} per env, the mean over its three datasets (the paper's Table 7; — while a "
-                       "dataset has none; bold: the best of the row)")
-            out.append(R.env_markdown(spec, beside=full))
+            out.append(f"{name} per dataset, the last point (done/planned seeds; cgm: the full model; bold: the best "
+                       "of the row)")
+            out.append(R.table3_markdown(spec, published_path=None))
+        if name != "table3_bf16" and res:
+            out.append(f"{name} per env, the mean over its three datasets of each dataset's mean over seeds "
+                       f"(the paper's Table {6 if name == 'table3' else 7}; — while a dataset has none; bold: "
+                       "the best of the row)")
+            out.append(R.env_markdown(spec))
     return "\n\n".join(out)
 
 

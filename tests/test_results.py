@@ -88,7 +88,7 @@ def test_env_markdown_is_table_6_for_every_column(store):
     lines = R.env_markdown(spec, root).splitlines()
     assert lines[:2] == ["| env | cgm | dt |", "|---|---|---|"]
     # hopper: cgm (30 + 3) / 2, dt lacks medium-replay; walker2d: only dt (8); "all" needs every env
-    assert lines[2:] == ["| hopper | **16.5** | — |", "| walker2d | — | **8.0** |", "| all | — | — |"]
+    assert lines[2:] == ["| hopper | 16.5 | — |", "| walker2d | — | 8.0 |", "| all | — | — |"]  # alone: no bold
     folder = root / spec.name
     write(folder, "hopper-medium-replay", "dt", 0, [4.0, 6.0])   # dt hopper: (50 + 6) / 2 = 28
     write(folder, "walker2d-medium", "cgm", 0, [9.0, 0.5])       # cgm walker2d: 0.5
@@ -97,38 +97,10 @@ def test_env_markdown_is_table_6_for_every_column(store):
                          "| all | 8.5 | **18.0** |"]
 
 
-def test_the_full_model_beside_the_ablation_variants(store):
-    spec, root = store   # the "table3" of the test: cgm, dt on three datasets, seeds 0, 1
-    ab = G.spec_from_dict({"datasets": ["hopper-medium", "hopper-medium-replay", "walker2d-medium"],
-                           "algos": ["cgm"], "variants": ["a", "b"], "seeds": [0], "updates": 20}, "ab")
-    (root / "ab").mkdir()
-    write(root / "ab", "hopper-medium", "cgm", 0, [1.0, 25.0], variant="a")
-    write(root / "ab", "hopper-medium-replay", "cgm", 0, [5.0], variant="a")
-    write(root / "ab", "hopper-medium", "cgm", 0, [15.0], variant="b")
-    full = R.full_model(ab, spec)
-    assert (full.name, full.algos, full.seeds, full.variants) == ("s", ("cgm",), (0,), ("full",))
-    # hopper: full seed 0 only (20 and 3, not seed 1's 40) -> 11.5; a (25 + 5) / 2 = 15; b lacks medium-replay
-    lines = R.env_markdown(ab, root, beside=full).splitlines()
-    assert lines[0] == "| env | cgm (s) | cgm-a | cgm-b |"
-    assert lines[2:] == ["| hopper | 11.5 | **15.0** | — |", "| walker2d | — | — | — |", "| all | — | — | — |"]
-    lines = R.table3_markdown(ab, root, published_path=None, beside=full).splitlines()
-    assert lines[0] == "| dataset | cgm (s) | cgm-a | cgm-b |"
-    assert lines[2] == "| hopper-medium | 20.0 (1/1) | **25.0 (1/1)** | 15.0 (1/1) |"
-    assert lines[4] == "| walker2d-medium | — | — | — |"
-    # grids that train differently, or a full grid without the seed asked for, are refused
-    plan = {k: v for k, v in ab.to_dict().items() if k != "name"}
-    longer = G.spec_from_dict({**plan, "updates": 40}, "ab")
-    with pytest.raises(ValueError, match=r"differ in updates \(40 / 20\)"):
-        R.full_model(longer, spec)
-    with pytest.raises(ValueError, match=r"grid 's' has no seeds \[5\] of grid 'ab'; its seeds: \[0, 1\]"):
-        R.full_model(G.spec_from_dict({**plan, "seeds": [5]}, "ab"), spec)
-    with pytest.raises(ValueError, match="column 'cgm' is in both grids"):
-        R.env_markdown(spec, root, beside=R.full_model(spec, spec))
-
-
 def test_best_per_row_marks_ties_and_skips_missing():
     assert R.best_per_row({"a": 1.0, "b": 3.0, "c": 3.0, "d": None}) == {"b", "c"}
     assert R.best_per_row({"a": None}) == set()
+    assert R.best_per_row({"a": 2.0, "b": None}) == set()  # one score: the best of nothing
 
 
 def test_table3_marks_our_best_and_the_published_best_apart(store, tmp_path):
@@ -140,7 +112,7 @@ def test_table3_marks_our_best_and_the_published_best_apart(store, tmp_path):
     assert lines[0] == "| dataset | ours: cgm | ours: dt | published: bc | published: dt |"
     # hopper-medium: cgm 30.0 (2 seeds) < dt 50.0 (1 seed); published bc 60 > dt 50
     assert lines[2] == "| hopper-medium | 30.0 ± 10.0 (2/2) | **50.0 (1/2)** | **60.0** | 50.0 |"
-    assert lines[3] == "| hopper-medium-replay | **3.0 (1/2)** | — | — | — |"
+    assert lines[3] == "| hopper-medium-replay | 3.0 (1/2) | — | — | — |"
     assert not any("†" in x for x in lines)
     # seed 1 of hopper-medium cgm on recorded arrays, seed 0 without (an older result): two kinds of data
     p = root / "s" / "hopper-medium__cgm__seed1.json"
@@ -152,6 +124,18 @@ def test_table3_marks_our_best_and_the_published_best_apart(store, tmp_path):
     p0 = root / "s" / "hopper-medium__cgm__seed0.json"
     p0.write_text(json.dumps(json.loads(p0.read_text()) | {"dataset_arrays": "abc"}))  # the same arrays: one kind
     assert "†" not in R.table3_markdown(spec, root, pub)
+
+
+def test_an_ablation_table_without_published_columns(tmp_path):
+    spec = G.spec_from_dict({"datasets": ["hopper-medium", "walker2d-medium"], "algos": ["cgm"],
+                             "variants": ["full", "a"], "seeds": [0], "updates": 20}, "ab")
+    (tmp_path / "ab").mkdir()
+    write(tmp_path / "ab", "hopper-medium", "cgm", 0, [1.0, 20.0])
+    write(tmp_path / "ab", "hopper-medium", "cgm", 0, [25.0], variant="a")
+    write(tmp_path / "ab", "walker2d-medium", "cgm", 0, [7.0], variant="a")
+    lines = R.table3_markdown(spec, tmp_path, published_path=None).splitlines()
+    assert lines[0] == "| dataset | cgm | cgm-a |"  # the full model, then the variant; no "ours:", no published
+    assert lines[2:] == ["| hopper-medium | 20.0 (1/1) | **25.0 (1/1)** |", "| walker2d-medium | — | 7.0 (1/1) |"]
 
 
 def test_the_published_file_names_a_source_for_every_column():

@@ -491,12 +491,14 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
     remote = ray.remote(num_cpus=1, max_calls=1)(run_trial)  # a fresh process per trial
-    pending, running, durations, failed, ran = {}, {}, [], [], 0
+    pending, running, durations, failed, ran, resumed = {}, {}, [], [], 0, set()
     queue = list(todo)
     try:
         while queue or pending:
             while queue and len(pending) < slots:
                 t = queue.pop(0)
+                if _usable_step(cache_dir / t.id, spec, t) > 0:
+                    resumed.add(t.id)
                 ref = remote.remote(spec.to_dict(), asdict(t), str(results_dir), str(cache_dir))
                 pending[ref], running[t.id] = t, time.time()
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=heartbeat)
@@ -505,9 +507,8 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
                 took = time.time() - running.pop(t.id)
                 try:
                     r = ray.get(ref)
-                    whole, now = r["times"].get("train_seconds"), r["times"].get("this_call_seconds")
-                    # a resumed trial ran part of its updates here: its time scaled to the whole trial
-                    durations.append(took * whole / now if whole and now else took)
+                    if t.id not in resumed:  # a resumed trial's time says little about a whole one
+                        durations.append(took)
                     ran += 1
                     print(f"[grid] {t.id}: {r['score']['normalized_mean']:.1f} +- {r['score']['normalized_std']:.1f}"
                           f" after {r['updates']} updates ({took / 60:.1f} min)", flush=True)

@@ -6,8 +6,6 @@
     R.curve_stats(R.load_results(spec), "walker2d-medium-replay", "cgm")   # Fig. 6: mean / std per step
     R.env_averages(spec, "cgm-noae")          # Table 6 / 7: the average over each env's datasets
     R.env_markdown(spec)                      # ... for every column of the grid, as one table
-    ab = R.load_spec("experiments/ablation2.toml")
-    R.env_markdown(ab, beside=R.full_model(ab, spec))   # Table 7: the variants beside the full model
     R.paired_scores(R.load_spec("experiments/table3_bf16.toml"), spec)   # the trials two grids share
 
 Everything here reads ``data/results/<spec>/`` (what :mod:`cgm_lite.experiments.grid` writes) and
@@ -17,18 +15,17 @@ trains. Notebook 08 and README's tables are built from these functions.
 from __future__ import annotations
 
 import json
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from cgm_lite.data.regenerated import ROOT, parse_name
-from cgm_lite.experiments.grid import (FULL, GROWABLE, RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec,
+from cgm_lite.experiments.grid import (GROWABLE, RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec,
                                       mean_pm_std, mean_std, read_result, trial_config, trials)
 from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
-           "best_per_row", "full_model", "table3_markdown", "env_markdown", "success_markdown", "paired_scores", "probe_markdown"]
+           "best_per_row", "table3_markdown", "env_markdown", "success_markdown", "paired_scores", "probe_markdown"]
 
 PUBLISHED_FILE = ROOT / "data" / "published.json"
 PROBE_FILE = RESULTS_ROOT / "ae_conditioning.json"  # what scripts/ae_conditioning.py writes
@@ -149,71 +146,28 @@ def _differences(x: dict, y: dict, prefix: str = "") -> list[str]:
 
 
 def best_per_row(scores: dict[str, float | None]) -> set[str]:
-    """The columns with the highest score of a row (ties all marked; missing scores ignored)."""
+    """The columns with the highest score of a row (ties all marked; missing scores ignored; none while
+    fewer than two columns have a score: a lone number is the best of nothing)."""
     known = {k: v for k, v in scores.items() if v is not None}
-    if not known:
+    if len(known) < 2:
         return set()
     top = max(known.values())
     return {k for k, v in known.items() if v == top}
 
 
-def full_model(ablation: GridSpec, full: GridSpec) -> GridSpec:
-    """The trials of grid ``full`` that are the full model beside the variants of grid ``ablation``
-    (ablation II compares variants (a)-(f) with the full CGM, whose trials are ``table3``'s): ``full`` cut
-    to ``ablation``'s datasets, algos and seeds, variant "full" (its results stay in ``full``'s folder).
-    Refused where the two grids train differently (preset, updates, evaluation, dataset size, overrides)
-    or ``full`` plans none of one of ``ablation``'s datasets, algos or seeds."""
-    da, df = ablation.to_dict(), full.to_dict()
-    diffs = [k for k in da if k not in ("name", *GROWABLE) and da[k] != df[k]]
-    if diffs:
-        raise ValueError(f"full_model: grids {ablation.name!r} and {full.name!r} differ in "
-                         + ", ".join(f"{k} ({da[k]!r} / {df[k]!r})" for k in diffs)
-                         + "; the full model's trials must train as the variants do")
-    for key in ("datasets", "algos", "seeds"):
-        lacking = [x for x in getattr(ablation, key) if x not in getattr(full, key)]
-        if lacking:
-            raise ValueError(f"full_model: grid {full.name!r} has no {key} {lacking} of grid {ablation.name!r}; "
-                             f"its {key}: {list(getattr(full, key))}")
-    if FULL not in full.variants:
-        raise ValueError(f"full_model: grid {full.name!r} has no full-model variant; its variants: {list(full.variants)}")
-    return replace(full, datasets=ablation.datasets, algos=ablation.algos, seeds=ablation.seeds, variants=(FULL,))
-
-
-def _columns(spec: GridSpec, beside: GridSpec | None, results_root: str | Path) -> dict[str, GridSpec]:
-    """{column: the grid it comes from}: ``beside``'s columns first (e.g. :func:`full_model`), then ``spec``'s."""
-    grids = [g for g in (beside, spec) if g is not None]
-    out: dict[str, GridSpec] = {}
-    for g in grids:
-        for _, c in cell_scores(g, results_root):
-            if c in out and out[c] is not g:
-                raise ValueError(f"column {c!r} is in both grids {out[c].name!r} and {g.name!r}: one table "
-                                 "cannot show two")
-            out[c] = g
-    return out
-
-
-def _label(column: str, grid: GridSpec, spec: GridSpec) -> str:
-    """A column's header: its name, and the grid it comes from where that is not the table's own."""
-    return column if grid is spec else f"{column} ({grid.name})"
-
-
 def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
-                    published_path: str | Path | None = PUBLISHED_FILE, beside: GridSpec | None = None) -> str:
+                    published_path: str | Path | None = PUBLISHED_FILE) -> str:
     """The Table 3 analogue: our columns (mean +- std over seeds, the value alone for one; done/planned)
     and the published ones, the best of ours and the best published in each row in bold (marked
     separately: two different datasets and scales). A cell whose seeds trained on arrays of more than one
-    kind (:func:`data_kinds`) is marked with a dagger, explained under the table.
-    ``published_path=None``: our columns only (ablation II, whose variants have no published numbers);
-    ``beside``: another grid's columns first, e.g. the full model beside the variants (:func:`full_model`)."""
-    columns = _columns(spec, beside, results_root)
-    grids = [g for g in (beside, spec) if g is not None]
-    cells = {k: v for g in grids for k, v in cell_scores(g, results_root).items()}
-    found = {k: v for g in grids for k, v in load_results(g, results_root).items()}
-    mixed = {cell for cell, kinds in data_kinds(found).items() if len(kinds) > 1}
+    kind (:func:`data_kinds`) is marked with a dagger, explained under the table. ``published_path=None``:
+    our columns only, without the "ours:" prefix (ablation II, whose variants have no published numbers)."""
+    cells = cell_scores(spec, results_root)
     pub = {"sources": {}, "scores": {}} if published_path is None else published(published_path)
-    ours, theirs = list(columns), list(pub["sources"])
-    mine = (lambda c: f"ours: {c}") if theirs else (lambda c: c)
-    head = [mine(_label(c, columns[c], spec)) for c in ours] + [f"published: {c}" for c in theirs]
+    mixed = {cell for cell, kinds in data_kinds(load_results(spec, results_root)).items() if len(kinds) > 1}
+    ours = list(dict.fromkeys(c for _, c in cells))
+    theirs = list(pub["sources"])
+    head = ([f"ours: {c}" if theirs else c for c in ours] + [f"published: {c}" for c in theirs])
     lines = ["| dataset | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
     for ds in spec.datasets:
         stats = {c: mean_std(cells[(ds, c)]) for c in ours}
@@ -223,7 +177,7 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
         cell = []
         for c in ours:
             done = cells[(ds, c)]
-            text = "—" if not done else f"{mean_pm_std(done, '{:.1f}')} ({len(done)}/{len(columns[c].seeds)})"
+            text = "—" if not done else f"{mean_pm_std(done, '{:.1f}')} ({len(done)}/{len(spec.seeds)})"
             cell.append((f"**{text}**" if c in best_ours else text) + (" †" if (ds, c) in mixed else ""))
         for c in theirs:
             v = row_pub.get(c)
@@ -236,20 +190,19 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
     return "\n".join(lines) + "\n"
 
 
-def env_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, beside: GridSpec | None = None) -> str:
+def env_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str:
     """The Table 6 / 7 analogue for every column of a grid: one row per env, each cell
     :func:`env_averages` (the mean over the env's datasets of the seed-mean score; "—" while a dataset has
     no finished trial), the best of each row in bold; a last row "all" averages the env rows (none while
-    one is missing). ``beside``: another grid's columns first, e.g. the full model beside the ablation
-    variants (:func:`full_model`)."""
-    columns = _columns(spec, beside, results_root)
-    avgs = {c: env_averages(g, c, results_root) for c, g in columns.items()}
-    envs = list(env_averages(spec, next(c for c, g in columns.items() if g is spec), results_root))
+    one is missing)."""
+    cells = cell_scores(spec, results_root)
+    columns = list(dict.fromkeys(c for _, c in cells))
+    avgs = {c: env_averages(spec, c, results_root) for c in columns}
+    envs = list(avgs[columns[0]])
     rows = [(env, {c: avgs[c][env]["mean"] for c in columns}) for env in envs]
     rows.append(("all", {c: (None if any(avgs[c][e]["mean"] is None for e in envs)
                              else float(np.mean([avgs[c][e]["mean"] for e in envs]))) for c in columns}))
-    lines = ["| env | " + " | ".join(_label(c, g, spec) for c, g in columns.items()) + " |",
-             "|---" * (len(columns) + 1) + "|"]
+    lines = ["| env | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
     for env, row in rows:
         best = best_per_row({c: (None if v is None else round(v, 1)) for c, v in row.items()})
         text = ["—" if v is None else f"{v:.1f}" for v in row.values()]
