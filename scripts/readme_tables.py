@@ -129,6 +129,21 @@ def experiment_tables() -> str:
     return "\n\n".join(out)
 
 
+def rerun_table() -> str:
+    """ablation2's full model beside table3's same trial (same recipe, seed and settings): a trial on
+    another kind of processor's arrays where table3's ran elsewhere, a plain repeat where the arrays agree."""
+    table3, ablation2 = (R.load_spec(ROOT / "experiments" / f"{n}.toml") for n in ("table3", "ablation2"))
+    cpu = {g.name: {k: r.get("cpu", "CPU not recorded").split(",")[0] for k, r in R.load_results(g).items()}
+           for g in (table3, ablation2)}
+    same = {True: "yes", False: "no", None: "not recorded for table3's"}
+    rows = ["| trial | table3 (CPU) | ablation2 (CPU) | the same arrays | ablation2 - table3 |",
+            "|---|---|---|---|---|"]
+    for p in R.paired_scores(table3, ablation2):
+        rows.append(f"| {p['id']} | {p['a']:.1f} ({cpu['table3'][p['id']]}) | {p['b']:.1f} "
+                    f"({cpu['ablation2'][p['id']]}) | {same[p['same_data']]} | {p['b'] - p['a']:+.1f} |")
+    return "\n".join(rows)
+
+
 def probe_table() -> str:
     """What CGM is asked at test time: scripts/ae_conditioning.py's store, one row per probed trial."""
     return R.probe_markdown(json.loads(R.PROBE_FILE.read_text()))
@@ -156,5 +171,5 @@ def maze_tables(specs=("mazes", "mazes_sigma")) -> str:
 
 
 if __name__ == "__main__":
-    print(dataset_table(), dataset_arrays_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), probe_table(), posture_table(), iql_diagnosis_table(), maze_tables(), sep="\n\n")
+    print(dataset_table(), dataset_arrays_table(), maze_dataset_table(), policy_table(), checkpoint_table(), experiment_tables(), rerun_table(), probe_table(), posture_table(), iql_diagnosis_table(), maze_tables(), sep="\n\n")
     sys.exit(0)

@@ -9,7 +9,7 @@ from tests import scripts
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLES = ("dataset_table", "dataset_arrays_table", "maze_dataset_table", "policy_table", "checkpoint_table",
-          "experiment_tables", "probe_table", "posture_table", "iql_diagnosis_table", "maze_tables")
+          "experiment_tables", "rerun_table", "probe_table", "posture_table", "iql_diagnosis_table", "maze_tables")
 
 
 def load_script():
