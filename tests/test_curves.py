@@ -3,8 +3,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
-from cgm_lite.view.curves import plot_curves  # noqa: E402
+from cgm_lite.view.curves import panel_axes, plot_curves  # noqa: E402
 
 
 def test_plot_curves_draws_mean_and_band_and_skips_missing():
@@ -24,3 +25,17 @@ def test_plot_curves_draws_mean_and_band_and_skips_missing():
     assert ax.lines[0].get_marker() == "o"  # the default marker stays unless a style replaces it
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["cgm (1 seed)"]
     plt.close(fig)
+
+
+def test_panel_axes_lays_out_n_panels_and_switches_the_rest_off():
+    fig, axes = panel_axes(4)                        # 3 a row: 2 rows, 2 of 6 axes unused
+    assert len(axes) == 4 and len(fig.axes) == 6
+    assert [a.axison for a in fig.axes] == [True] * 4 + [False] * 2
+    assert tuple(fig.get_size_inches()) == (3 * 4.2, 2 * 3.4)
+    fig, axes = panel_axes(2)                        # fewer than a row: 2 columns
+    assert len(axes) == 2 and tuple(fig.get_size_inches()) == (2 * 4.2, 3.4)
+    fig, axes = panel_axes(0)                        # nothing yet: one empty panel, off
+    assert axes == [] and [a.axison for a in fig.axes] == [False]
+    with pytest.raises(ValueError, match="n must be"):
+        panel_axes(-1)
+    plt.close("all")
