@@ -67,6 +67,10 @@ def test_trials_cross_datasets_algos_variants_seeds():
                        "hopper-medium-replay__dt__seed0", "walker2d-medium__cgm__seed0",
                        "walker2d-medium__cgm-a__seed0", "walker2d-medium__dt__seed0"]
     assert all(i.endswith("seed1") for i in ids[6:])
+    # the table columns, once each: a CGM algo once per variant, the others once
+    assert G.columns(s) == ["cgm", "cgm-a", "dt"]
+    assert G.columns(spec(algos=["dt", "cgm-noae", "cgm"], variants=["b", "full"])) == ["dt", "cgm-noae-b", "cgm-noae",
+                                                                                     "cgm-b", "cgm"]
 
 
 def test_only_selects_a_part_of_the_grid_in_grid_order():

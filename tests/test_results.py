@@ -71,6 +71,22 @@ def test_curve_score_is_the_mean_of_the_last_points():
         R.curve_score(curve, last=0)
 
 
+def test_curve_score_markdown_puts_the_last_point_beside_the_last_four(store):
+    spec, root = store
+    folder = root / spec.name
+    write(folder, "hopper-medium", "dt", 1, [10.0, 0.0, 20.0, 30.0, 2.0])  # last 4: (0 + 20 + 30 + 2) / 4 = 13
+    lines = R.curve_score_markdown(spec, results_root=root).splitlines()
+    assert lines[0] == "| dataset: last point / mean of the last 4 (seeds) | cgm | dt |"
+    # hopper-medium cgm: last points 20, 40 -> 30; whole curves (2 points each) 15, 35 -> 25
+    # dt: last points 50, 2 -> 26; curve scores 27.5, 13 -> 20.25 (shown 20.2)
+    assert lines[2] == "| hopper-medium | 30.0 / 25.0 (2) | 26.0 / 20.2 (2) |"
+    assert lines[3:] == ["| hopper-medium-replay | 3.0 / 2.0 (1) | — |", "| walker2d-medium | — | 8.0 / 7.5 (1) |"]
+    lines = R.curve_score_markdown(spec, ["dt"], root, last=1).splitlines()   # one column, the last point twice
+    assert lines[0] == "| dataset: last point / mean of the last 1 (seeds) | dt |" and lines[2] == "| hopper-medium | 26.0 / 26.0 (2) |"
+    with pytest.raises(ValueError, match=r"column 'iql' is not in grid 's'; its columns: cgm, dt"):
+        R.curve_score_markdown(spec, ["dt", "iql"], root)
+
+
 def test_env_averages_need_every_dataset_of_the_env(store):
     spec, root = store
     cgm = R.env_averages(spec, "cgm", root)

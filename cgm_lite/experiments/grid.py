@@ -167,6 +167,11 @@ def trials(spec: GridSpec) -> list[Trial]:
             for variant in (spec.variants if algo in CGM_ALGOS else (FULL,))]
 
 
+def columns(spec: GridSpec) -> list[str]:
+    """The grid's table columns in grid order: each algo, a CGM algo once per variant ("cgm", "cgm-a", ...)."""
+    return list(dict.fromkeys(t.column for t in trials(spec)))
+
+
 SELECT_KEYS = ("dataset", "algo", "variant", "seed")  # what ``--only`` can pick a part of the grid by
 
 
@@ -574,11 +579,11 @@ def aggregate(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, write: bo
     """
     results_dir = Path(results_root) / spec.name
     cells = cell_scores(spec, results_root)
-    columns = list(dict.fromkeys(c for _, c in cells))
-    rows, md = [], [f"| dataset | {' | '.join(columns)} |", "|---" * (len(columns) + 1) + "|"]
+    names = columns(spec)
+    rows, md = [], [f"| dataset | {' | '.join(names)} |", "|---" * (len(names) + 1) + "|"]
     for ds in spec.datasets:
         line = []
-        for c in columns:
+        for c in names:
             xs = cells.get((ds, c), [])
             mean, std = mean_std(xs)
             rows.append({"dataset": ds, "algo": c, "n": len(xs), "of": len(spec.seeds),

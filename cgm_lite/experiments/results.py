@@ -6,6 +6,7 @@
     R.curve_stats(R.load_results(spec), "walker2d-medium-replay", "cgm")   # Fig. 6: mean / std per step
     R.env_averages(spec, "cgm-noae")          # Table 6 / 7: the average over each env's datasets
     R.env_markdown(spec)                      # ... for every column of the grid, as one table
+    R.curve_score_markdown(spec)              # the last point beside the mean of the last 4, per cell
     R.paired_scores(R.load_spec("experiments/table3_bf16.toml"), spec)   # the trials two grids share
 
 Everything here reads ``data/results/<spec>/`` (what :mod:`cgm_lite.experiments.grid` writes) and
@@ -20,12 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from cgm_lite.data.regenerated import ROOT, parse_name
-from cgm_lite.experiments.grid import (GROWABLE, RESULTS_ROOT, GridSpec, Trial, cell_scores, load_spec,
+from cgm_lite.experiments.grid import (GROWABLE, RESULTS_ROOT, GridSpec, Trial, cell_scores, columns, load_spec,
                                       mean_pm_std, mean_std, read_result, trial_config, trials)
 from cgm_lite.utils import check_arg
 
 __all__ = ["load_spec", "published", "load_results", "curve_stats", "curve_score", "env_averages",
-           "best_per_row", "table3_markdown", "env_markdown", "success_markdown", "paired_scores", "probe_markdown"]
+           "best_per_row", "curve_score_markdown", "table3_markdown", "env_markdown", "success_markdown", "paired_scores", "probe_markdown"]
 
 PUBLISHED_FILE = ROOT / "data" / "published.json"
 PROBE_FILE = RESULTS_ROOT / "ae_conditioning.json"  # what scripts/ae_conditioning.py writes
@@ -79,14 +80,41 @@ def curve_score(curve: list[dict], last: int = 4) -> float:
     return float(np.mean([p["normalized_mean"] for p in curve[-last:]]))
 
 
+def check_column(spec: GridSpec, column: str) -> None:
+    """Refuse a column the grid does not have, naming the ones it has."""
+    if column not in columns(spec):
+        raise ValueError(f"column {column!r} is not in grid {spec.name!r}; its columns: {', '.join(columns(spec))}")
+
+
+def curve_score_markdown(spec: GridSpec, names: list[str] | None = None, results_root: str | Path = RESULTS_ROOT,
+                         last: int = 4) -> str:
+    """The last point beside the learning-curve score (:func:`curve_score`) of each (dataset, column) of a
+    grid, as one table: a cell is "last point / mean of the last ``last`` points (seeds)", both the mean
+    over the finished seeds; "—" where none finished. ``names``: the columns to show, in that order (None:
+    every column of the grid). Where the two numbers of a cell disagree, the last point is more luck than
+    method."""
+    names = columns(spec) if names is None else list(names)
+    for c in names:
+        check_column(spec, c)
+    results = load_results(spec, results_root)
+    lines = [f"| dataset: last point / mean of the last {last} (seeds) | " + " | ".join(names) + " |",
+             "|---" * (len(names) + 1) + "|"]
+    for ds in spec.datasets:
+        cells = []
+        for c in names:
+            rs = [r for r in results.values() if r["trial"]["dataset"] == ds and Trial(**r["trial"]).column == c]
+            cells.append("—" if not rs else f"{np.mean([r['score']['normalized_mean'] for r in rs]):.1f} / "
+                         f"{np.mean([curve_score(r['curve'], last) for r in rs]):.1f} ({len(rs)})")
+        lines.append(f"| {ds} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def env_averages(spec: GridSpec, column: str, results_root: str | Path = RESULTS_ROOT) -> dict[str, dict]:
     """Table 6 / 7: per env, the mean over its datasets of the seed-mean score of ``column``:
     {env: {"mean": float | None, "datasets": done, "of": planned}}. An env with a dataset still missing
     gets ``None`` (an average over part of an env's levels is not the paper's number)."""
+    check_column(spec, column)
     cells = cell_scores(spec, results_root)
-    if not any(c == column for _, c in cells):
-        raise ValueError(f"column {column!r} is not in grid {spec.name!r}; its columns: "
-                         f"{', '.join(dict.fromkeys(c for _, c in cells))}")
     out: dict[str, dict] = {}
     for ds in spec.datasets:
         env = parse_name(ds)[0]
@@ -165,7 +193,7 @@ def table3_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT,
     cells = cell_scores(spec, results_root)
     pub = {"sources": {}, "scores": {}} if published_path is None else published(published_path)
     mixed = {cell for cell, kinds in data_kinds(load_results(spec, results_root)).items() if len(kinds) > 1}
-    ours = list(dict.fromkeys(c for _, c in cells))
+    ours = columns(spec)
     theirs = list(pub["sources"])
     head = ([f"ours: {c}" if theirs else c for c in ours] + [f"published: {c}" for c in theirs])
     lines = ["| dataset | " + " | ".join(head) + " |", "|---" * (len(head) + 1) + "|"]
@@ -195,14 +223,13 @@ def env_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str
     :func:`env_averages` (the mean over the env's datasets of the seed-mean score; "—" while a dataset has
     no finished trial), the best of each row in bold; a last row "all" averages the env rows (none while
     one is missing)."""
-    cells = cell_scores(spec, results_root)
-    columns = list(dict.fromkeys(c for _, c in cells))
-    avgs = {c: env_averages(spec, c, results_root) for c in columns}
-    envs = list(avgs[columns[0]])
-    rows = [(env, {c: avgs[c][env]["mean"] for c in columns}) for env in envs]
+    names = columns(spec)
+    avgs = {c: env_averages(spec, c, results_root) for c in names}
+    envs = list(avgs[names[0]])
+    rows = [(env, {c: avgs[c][env]["mean"] for c in names}) for env in envs]
     rows.append(("all", {c: (None if any(avgs[c][e]["mean"] is None for e in envs)
-                             else float(np.mean([avgs[c][e]["mean"] for e in envs]))) for c in columns}))
-    lines = ["| env | " + " | ".join(columns) + " |", "|---" * (len(columns) + 1) + "|"]
+                             else float(np.mean([avgs[c][e]["mean"] for e in envs]))) for c in names}))
+    lines = ["| env | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     for env, row in rows:
         best = best_per_row({c: (None if v is None else round(v, 1)) for c, v in row.items()})
         text = ["—" if v is None else f"{v:.1f}" for v in row.values()]
