@@ -131,16 +131,22 @@ def experiment_tables() -> str:
 
 def rerun_table() -> str:
     """ablation2's full model beside table3's same trial (same recipe, seed and settings): a trial on
-    another kind of processor's arrays where table3's ran elsewhere, a plain repeat where the arrays agree."""
+    another kind of processor's arrays where table3's ran elsewhere, a plain repeat where the arrays agree.
+    "the same curve": whether every evaluation of the two learning curves gave the same score, else the
+    first step where they part."""
     table3, ablation2 = (R.load_spec(ROOT / "experiments" / f"{n}.toml") for n in ("table3", "ablation2"))
-    cpu = {g.name: {k: r.get("cpu", "CPU not recorded").split(",")[0] for k, r in R.load_results(g).items()}
-           for g in (table3, ablation2)}
+    found = {g.name: R.load_results(g) for g in (table3, ablation2)}
+    cpu = {name: {k: r.get("cpu", "CPU not recorded").split(",")[0] for k, r in res.items()} for name, res in found.items()}
     same = {True: "yes", False: "no", None: "not recorded for table3's"}
-    rows = ["| trial | table3 (CPU) | ablation2 (CPU) | the same arrays | ablation2 - table3 |",
-            "|---|---|---|---|---|"]
+    rows = ["| trial | table3 (CPU) | ablation2 (CPU) | the same arrays | the same curve | ablation2 - table3 |",
+            "|---|---|---|---|---|---|"]
     for p in R.paired_scores(table3, ablation2):
+        a, b = (found[g.name][p["id"]]["curve"] for g in (table3, ablation2))
+        parted = [x["step"] for x, y in zip(a, b) if x["normalized_mean"] != y["normalized_mean"]]
+        curve = (f"yes, all {len(a)} points" if not parted and len(a) == len(b)
+                 else f"no, from {parted[0]:,} updates" if parted else "no: other lengths")
         rows.append(f"| {p['id']} | {p['a']:.1f} ({cpu['table3'][p['id']]}) | {p['b']:.1f} "
-                    f"({cpu['ablation2'][p['id']]}) | {same[p['same_data']]} | {p['b'] - p['a']:+.1f} |")
+                    f"({cpu['ablation2'][p['id']]}) | {same[p['same_data']]} | {curve} | {p['b'] - p['a']:+.1f} |")
     return "\n".join(rows)
 
 
