@@ -247,6 +247,17 @@ def test_unpark_takes_the_parked_checkpoint_only_when_it_is_further_on(tmp_path)
     assert [(cache / "t" / i / "advantage_stage.pt").read_bytes() for i in ids] == [b"P", b"C", b"P"]
 
 
+def test_run_order_puts_trials_that_continue_first_furthest_on_first(tmp_path):
+    s = spec(seeds=[0, 1, 2, 3, 4])
+    ids = [t.id for t in G.trials(s)]
+    fake_checkpoint(tmp_path / "t" / ids[3], 30)
+    fake_checkpoint(tmp_path / "t" / ids[1], 70)
+    fake_checkpoint(tmp_path / "t" / ids[4], 0)           # saved before its first update: nothing to finish
+    order = [t.id for t in G.run_order(s, G.trials(s), tmp_path)]
+    assert order == [ids[1], ids[3], ids[0], ids[2], ids[4]]
+    assert [t.id for t in G.run_order(s, G.trials(s), tmp_path / "empty")] == ids   # no cache: grid order
+
+
 def test_park_and_unpark_skip_checkpoints_of_other_settings_or_unreadable(tmp_path, capsys):
     import torch
     fp32 = spec(seeds=[0, 1], overrides={"train": {"bf16": False}})

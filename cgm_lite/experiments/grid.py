@@ -17,7 +17,8 @@ with a readable result, and a trial that was cut off continues from its last che
 weights and curve of an uninterrupted run (``train``'s exact resume). To continue on another machine (a
 fresh clone has no cache), ``grid SPEC --park`` copies the cut-off trials' checkpoints to
 ``data/parked/<spec name>/`` (a few MB, to commit); the grid continues a trial from there when its cache
-has no newer checkpoint, and removes the parked copy once the trial has finished.
+has no newer checkpoint, and removes the parked copy once the trial has finished. Trials that continue
+from a checkpoint run before the fresh ones (:func:`run_order`).
 
 Network: the local Ray starts no dashboard and no client server; its own gRPC services (gcs_server,
 raylet, workers) listen on the machine's interfaces, not on 127.0.0.1 only -- Ray 2.61 offers no switch
@@ -337,6 +338,16 @@ def unpark(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROO
     return taken
 
 
+def run_order(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROOT) -> list[Trial]:
+    """The order a grid runs ``todo`` in: the trials that continue from a usable checkpoint in the cache
+    (cut off, or unparked) first, the furthest on first, then the others in grid order. Work already paid
+    for finishes first, so a session cut off again leaves fewer half-done trials to park, and parked copies
+    leave the repository sooner."""
+    cache_dir = Path(cache_root) / spec.name
+    step = {t.id: _usable_step(cache_dir / t.id, spec, t) for t in todo}
+    return sorted(todo, key=lambda t: -max(step[t.id], 0))  # a stable sort: ties keep grid order
+
+
 def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) -> dict:
     """Train and evaluate one trial (resuming its checkpoint), write its result JSON, return it."""
     import torch
@@ -497,7 +508,7 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
     signal.signal(signal.SIGTERM, _interrupt)
     remote = ray.remote(num_cpus=1, max_calls=1)(run_trial)  # a fresh process per trial
     pending, running, durations, failed, ran, resumed = {}, {}, [], [], 0, set()
-    queue = list(todo)
+    queue = run_order(spec, todo, cache_root)
     try:
         while queue or pending:
             while queue and len(pending) < slots:
