@@ -253,9 +253,9 @@ def test_run_order_puts_trials_that_continue_first_furthest_on_first(tmp_path):
     fake_checkpoint(tmp_path / "t" / ids[3], 30)
     fake_checkpoint(tmp_path / "t" / ids[1], 70)
     fake_checkpoint(tmp_path / "t" / ids[4], 0)           # saved before its first update: nothing to finish
-    order = [t.id for t in G.run_order(s, G.trials(s), tmp_path)]
+    order = [t.id for t, _ in G.run_order(s, G.trials(s), tmp_path)]
     assert order == [ids[1], ids[3], ids[0], ids[2], ids[4]]
-    assert [t.id for t in G.run_order(s, G.trials(s), tmp_path / "empty")] == ids   # no cache: grid order
+    assert [t.id for t, _ in G.run_order(s, G.trials(s), tmp_path / "empty")] == ids   # no cache: grid order
 
 
 def test_park_and_unpark_skip_checkpoints_of_other_settings_or_unreadable(tmp_path, capsys):

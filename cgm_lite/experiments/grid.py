@@ -338,14 +338,14 @@ def unpark(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROO
     return taken
 
 
-def run_order(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROOT) -> list[Trial]:
-    """The order a grid runs ``todo`` in: the trials that continue from a usable checkpoint in the cache
-    (cut off, or unparked) first, the furthest on first, then the others in grid order. Work already paid
-    for finishes first, so a session cut off again leaves fewer half-done trials to park, and parked copies
-    leave the repository sooner."""
+def run_order(spec: GridSpec, todo: list[Trial], cache_root: str | Path = CACHE_ROOT) -> list[tuple[Trial, int]]:
+    """The order a grid runs ``todo`` in, each trial with the step of its usable checkpoint in the cache (-1:
+    none): the trials that continue from one (cut off, or unparked) first, the furthest on first, then the
+    others in grid order. Work already paid for finishes first, so a session cut off again leaves fewer
+    half-done trials to park, and parked copies leave the repository sooner."""
     cache_dir = Path(cache_root) / spec.name
-    step = {t.id: _usable_step(cache_dir / t.id, spec, t) for t in todo}
-    return sorted(todo, key=lambda t: -max(step[t.id], 0))  # a stable sort: ties keep grid order
+    steps = [(t, _usable_step(cache_dir / t.id, spec, t)) for t in todo]
+    return sorted(steps, key=lambda ts: -max(ts[1], 0))  # a stable sort: ties keep grid order
 
 
 def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) -> dict:
@@ -507,14 +507,14 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
     remote = ray.remote(num_cpus=1, max_calls=1)(run_trial)  # a fresh process per trial
-    pending, running, durations, failed, ran, resumed = {}, {}, [], [], 0, set()
-    queue = run_order(spec, todo, cache_root)
+    order = run_order(spec, todo, cache_root)  # each checkpoint read once, here
+    queue = [t for t, _ in order]
+    resumed = {t.id for t, step in order if step > 0}  # a resumed trial's time says little about a whole one
+    pending, running, durations, failed, ran = {}, {}, [], [], 0
     try:
         while queue or pending:
             while queue and len(pending) < slots:
                 t = queue.pop(0)
-                if _usable_step(cache_dir / t.id, spec, t) > 0:
-                    resumed.add(t.id)
                 ref = remote.remote(spec.to_dict(), asdict(t), str(results_dir), str(cache_dir))
                 pending[ref], running[t.id] = t, time.time()
             ready, _ = ray.wait(list(pending), num_returns=1, timeout=heartbeat)
@@ -523,7 +523,7 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
                 took = time.time() - running.pop(t.id)
                 try:
                     r = ray.get(ref)
-                    if t.id not in resumed:  # a resumed trial's time says little about a whole one
+                    if t.id not in resumed:
                         durations.append(took)
                     ran += 1
                     print(f"[grid] {t.id}: {r['score']['normalized_mean']:.1f} +- {r['score']['normalized_std']:.1f}"
