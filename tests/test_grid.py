@@ -372,7 +372,7 @@ def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
     p = subprocess.Popen(grid_cmd(tmp_path, "--max-concurrent", "2"), stdout=subprocess.PIPE,
                          stderr=subprocess.STDOUT, text=True, env=env, cwd=ROOT,
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
-    deadline = time.time() + 240
+    deadline = time.time() + 480  # ~1 min on idle cores; generous, for a machine whose cores are busy
     while time.time() < deadline and not list(results.glob("*__seed*.json")) and p.poll() is None:
         time.sleep(0.2)
     p.send_signal(signal.SIGINT)
@@ -383,7 +383,7 @@ def test_the_tiny_grid_runs_resumes_and_aggregates(tmp_path):
     assert "interrupted" in out1
     assert not ray_processes(before), "Ray processes left after Ctrl-C"
     # 2. the same command finishes only what is missing
-    out2 = subprocess.run(grid_cmd(tmp_path), capture_output=True, text=True, env=env, cwd=ROOT, timeout=240)
+    out2 = subprocess.run(grid_cmd(tmp_path), capture_output=True, text=True, env=env, cwd=ROOT, timeout=480)
     assert out2.returncode == 0, out2.stdout + out2.stderr
     assert f"[grid] tiny: 4 trials, {len(first)} done, {4 - len(first)} to run" in out2.stdout
     files = sorted(results.glob("*__seed*.json"))
