@@ -123,8 +123,9 @@ def experiment_tables() -> str:
             out.append(R.table3_markdown(spec, published_path=None))
         if name != "table3_bf16" and res:
             out.append(f"{name} per env, the mean over its three datasets of each dataset's mean over seeds "
-                       f"(the paper's Table {6 if name == 'table3' else 7}; — while a dataset has none; bold: "
-                       "the best of the row)")
+                       f"(the paper's Table {6 if name == 'table3' else 7}; — while a dataset has none; "
+                       "(n/planned): n, the fewest seeds finished on one of its datasets, where that is fewer "
+                       "than planned; bold: the best of the row)")
             out.append(R.env_markdown(spec))
     return "\n\n".join(out)
 

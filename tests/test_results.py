@@ -91,8 +91,9 @@ def test_env_averages_need_every_dataset_of_the_env(store):
     spec, root = store
     cgm = R.env_averages(spec, "cgm", root)
     # hopper: medium (20+40)/2 = 30 and medium-replay 3 -> 16.5; walker2d: its one dataset has no cgm
-    assert cgm["hopper"] == {"mean": pytest.approx(16.5), "datasets": 2, "of": 2}
-    assert cgm["walker2d"] == {"mean": None, "datasets": 0, "of": 1}
+    # seeds: the fewest any of its datasets finished (medium has 2, medium-replay 1; walker2d-medium none)
+    assert cgm["hopper"] == {"mean": pytest.approx(16.5), "datasets": 2, "of": 2, "seeds": 1}
+    assert cgm["walker2d"] == {"mean": None, "datasets": 0, "of": 1, "seeds": 0}
     dt = R.env_averages(spec, "dt", root)
     assert dt["hopper"]["mean"] is None and dt["walker2d"]["mean"] == pytest.approx(8.0)
     with pytest.raises(ValueError, match=r"column 'iql' is not in grid 's'; its columns: cgm, dt"):
@@ -103,14 +104,18 @@ def test_env_markdown_is_table_6_for_every_column(store):
     spec, root = store
     lines = R.env_markdown(spec, root).splitlines()
     assert lines[:2] == ["| env | cgm | dt |", "|---|---|---|"]
-    # hopper: cgm (30 + 3) / 2, dt lacks medium-replay; walker2d: only dt (8); "all" needs every env
-    assert lines[2:] == ["| hopper | 16.5 | — |", "| walker2d | — | 8.0 |", "| all | — | — |"]  # alone: no bold
+    # hopper: cgm (30 + 3) / 2, its medium-replay on 1 of the 2 planned seeds; dt lacks medium-replay;
+    # walker2d: only dt (8, seed 1 alone); "all" needs every env
+    assert lines[2:] == ["| hopper | 16.5 (1/2) | — |", "| walker2d | — | 8.0 (1/2) |",
+                         "| all | — | — |"]  # alone: no bold
     folder = root / spec.name
     write(folder, "hopper-medium-replay", "dt", 0, [4.0, 6.0])   # dt hopper: (50 + 6) / 2 = 28
+    write(folder, "hopper-medium-replay", "cgm", 1, [5.0, 7.0])  # cgm hopper: (30 + (3 + 7) / 2) / 2 = 17.5
     write(folder, "walker2d-medium", "cgm", 0, [9.0, 0.5])       # cgm walker2d: 0.5
     lines = R.env_markdown(spec, root).splitlines()
-    assert lines[2:] == ["| hopper | 16.5 | **28.0** |", "| walker2d | 0.5 | **8.0** |",
-                         "| all | 8.5 | **18.0** |"]
+    # every cgm hopper dataset now has both seeds: no mark; "all" carries the fewest over its envs
+    assert lines[2:] == ["| hopper | 17.5 | **28.0 (1/2)** |", "| walker2d | 0.5 (1/2) | **8.0 (1/2)** |",
+                         "| all | 9.0 (1/2) | **18.0 (1/2)** |"]
 
 
 def test_best_per_row_marks_ties_and_skips_missing():

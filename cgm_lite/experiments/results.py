@@ -111,20 +111,23 @@ def curve_score_markdown(spec: GridSpec, names: list[str] | None = None, results
 
 def env_averages(spec: GridSpec, column: str, results_root: str | Path = RESULTS_ROOT) -> dict[str, dict]:
     """Table 6 / 7: per env, the mean over its datasets of the seed-mean score of ``column``:
-    {env: {"mean": float | None, "datasets": done, "of": planned}}. An env with a dataset still missing
-    gets ``None`` (an average over part of an env's levels is not the paper's number)."""
+    {env: {"mean": float | None, "datasets": done, "of": planned, "seeds": fewest}}. An env with a dataset
+    still missing gets ``None`` (an average over part of an env's levels is not the paper's number).
+    "seeds" is the fewest finished seeds of any of its datasets (0 while one has none): a mean whose
+    "seeds" is below ``len(spec.seeds)`` stands on fewer seeds than the grid plans."""
     check_column(spec, column)
     cells = cell_scores(spec, results_root)
     out: dict[str, dict] = {}
     for ds in spec.datasets:
         env = parse_name(ds)[0]
-        entry = out.setdefault(env, {"means": [], "of": 0})
+        entry = out.setdefault(env, {"means": [], "of": 0, "seeds": []})
         entry["of"] += 1
+        entry["seeds"].append(len(cells[(ds, column)]))
         mean, _ = mean_std(cells[(ds, column)])
         if mean is not None:
             entry["means"].append(mean)
     return {env: {"mean": float(np.mean(e["means"])) if len(e["means"]) == e["of"] else None,
-                  "datasets": len(e["means"]), "of": e["of"]} for env, e in out.items()}
+                  "datasets": len(e["means"]), "of": e["of"], "seeds": min(e["seeds"])} for env, e in out.items()}
 
 
 def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_ROOT) -> list[dict]:
@@ -222,17 +225,21 @@ def env_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str
     """The Table 6 / 7 analogue for every column of a grid: one row per env, each cell
     :func:`env_averages` (the mean over the env's datasets of the seed-mean score; "—" while a dataset has
     no finished trial), the best of each row in bold; a last row "all" averages the env rows (none while
-    one is missing)."""
+    one is missing). A mean that stands on fewer seeds than the grid plans on some dataset says so, as
+    "(fewest/planned)", like the Table 3 cells: "28.2 (1/3)" when one of the env's datasets has 1 seed of 3."""
     names = columns(spec)
+    planned = len(spec.seeds)
     avgs = {c: env_averages(spec, c, results_root) for c in names}
     envs = list(avgs[names[0]])
-    rows = [(env, {c: avgs[c][env]["mean"] for c in names}) for env in envs]
+    rows = [(env, {c: (avgs[c][env]["mean"], avgs[c][env]["seeds"]) for c in names}) for env in envs]
     rows.append(("all", {c: (None if any(avgs[c][e]["mean"] is None for e in envs)
-                             else float(np.mean([avgs[c][e]["mean"] for e in envs]))) for c in names}))
+                             else float(np.mean([avgs[c][e]["mean"] for e in envs])),
+                             min(avgs[c][e]["seeds"] for e in envs)) for c in names}))
     lines = ["| env | " + " | ".join(names) + " |", "|---" * (len(names) + 1) + "|"]
     for env, row in rows:
-        best = best_per_row({c: (None if v is None else round(v, 1)) for c, v in row.items()})
-        text = ["—" if v is None else f"{v:.1f}" for v in row.values()]
+        best = best_per_row({c: (None if v is None else round(v, 1)) for c, (v, _) in row.items()})
+        text = ["—" if v is None else f"{v:.1f}" + (f" ({n}/{planned})" if n < planned else "")
+                for v, n in row.values()]
         lines.append(f"| {env} | " + " | ".join(f"**{t}**" if c in best else t for c, t in zip(row, text)) + " |")
     return "\n".join(lines) + "\n"
 
