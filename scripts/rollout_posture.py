@@ -15,10 +15,12 @@ reset seed and episode count, each with its CPU, arrays, command and time; ``res
 tabulates them.
 
     python scripts/rollout_posture.py RUN_DIR [RUN_DIR ...] [--episodes 10] [--eval-seed 100]
+    python scripts/rollout_posture.py --recount     # "on its back" counted again in the store, no rollouts
 
 RUN_DIR: a trial folder holding checkpoint.pt (e.g. cache/grid/table3/halfcheetah-medium-replay__bc__seed0).
 Pitch: MuJoCo's rotation about the y axis, positive turning the front (+x) down; the joint has no limit, so
-a body on its back reads about +-pi. Root z: halfcheetah's is the change from its start height (0.7 m);
+a body on its back reads about +-pi, and one that turned over and landed again about +-2 pi (upright: the
+"on its back" count folds the angle). Root z: halfcheetah's is the change from its start height (0.7 m);
 hopper's and walker2d's are the height itself (1.25 m at the start).
 """
 from __future__ import annotations
@@ -40,8 +42,30 @@ from cgm_lite.utils import Stopwatch, atomic_write_json, cpu_description
 SETTLE = 100  # steps left out of the mean root z and pitch (the start pose says nothing of the gait)
 OPENING = 20  # states: the opening lean is the pitch farthest from level over an episode's first OPENING
 STILL = 1.0  # metres: an episode whose body travels less than this stood still
-ON_BACK = np.pi / 2  # rad: an episode whose mean pitch after SETTLE is beyond this (either way) went on its back
+ON_BACK = np.pi / 2  # rad: an episode whose mean pitch after SETTLE, folded into [-pi, pi), is beyond this
+#                      (either way) went on its back; a full somersault (about 2 pi) folds to about level
 BODIES = ("Hopper", "HalfCheetah", "Walker2d")
+
+
+def on_back(pitch_means) -> int:
+    """How many episodes went on their back: a mean pitch whose angle, folded into [-pi, pi), lies beyond
+    +-ON_BACK. The pitch joint has no limit, so a body that turned over once and landed on its feet again
+    reads about 2 pi: it is upright, not on its back."""
+    folded = (np.asarray(pitch_means, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+    return int(np.sum(np.abs(folded) > ON_BACK))
+
+
+def recount(store: dict) -> int:
+    """Count "on_back" again with :func:`on_back` in every entry of a posture store (runs, datasets and their
+    parts) from the per-episode mean pitches it keeps; returns how many counts changed. For a store written
+    before the fold (session 25 and earlier, when 2 pi counted as on its back)."""
+    entries = store["runs"] + [e for d in store["data"].values() for e in [d, *d.get("parts", {}).values()]]
+    changed = 0
+    for e in entries:
+        n = on_back(e["per_episode"]["pitch"])
+        changed += n != e["on_back"]
+        e["on_back"] = n
+    return changed
 
 
 def posture(qpos: list[np.ndarray]) -> dict:
@@ -50,7 +74,7 @@ def posture(qpos: list[np.ndarray]) -> dict:
     of them in an episode that short), and the opening lean: the pitch of largest magnitude (sign kept) over
     its first OPENING states (for an agent's episode these include the state it ended in; a dataset's qpos
     are the states before each step); over episodes their means, the least and most, how many stood still
-    (|distance| < STILL) and how many went on their back (|mean pitch| > ON_BACK)."""
+    (|distance| < STILL) and how many went on their back (:func:`on_back`)."""
     def after(x):
         return x[SETTLE:] if len(x) > SETTLE else x
     dist = np.array([q[-1, 0] - q[0, 0] for q in qpos])
@@ -59,7 +83,7 @@ def posture(qpos: list[np.ndarray]) -> dict:
     lean = np.array([q[:OPENING, 2][np.argmax(np.abs(q[:OPENING, 2]))] for q in qpos])
     return {"episodes": len(qpos), "distance_mean": round(float(dist.mean()), 3),
             "distance_min": round(float(dist.min()), 3), "distance_max": round(float(dist.max()), 3),
-            "still": int(np.sum(np.abs(dist) < STILL)), "on_back": int(np.sum(np.abs(pitch) > ON_BACK)),
+            "still": int(np.sum(np.abs(dist) < STILL)), "on_back": on_back(pitch),
             "pitch_mean": round(float(pitch.mean()), 4),
             "pitch_min": round(float(pitch.min()), 4), "pitch_max": round(float(pitch.max()), 4),
             "rootz_mean": round(float(z.mean()), 4),
@@ -96,17 +120,33 @@ def check_body(env_id: str) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("run_dirs", nargs="+", type=Path)
+    ap.add_argument("run_dirs", nargs="*", type=Path)
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--eval-seed", type=int, default=EVAL_SEED)
     ap.add_argument("--out", type=Path, default=POSTURE_FILE)
+    ap.add_argument("--recount", action="store_true",
+                    help="count 'on its back' again in the store with the current rule (no rollouts)")
     args = ap.parse_args(argv)
+    if args.recount:
+        if args.run_dirs:
+            ap.error("--recount replays nothing: pass it without RUN_DIRs")
+        if not args.out.exists():
+            ap.error(f"--recount: no posture store at {args.out}")
+        store = json.loads(args.out.read_text())
+        changed = recount(store)
+        if changed:
+            atomic_write_json(args.out, store)
+        print(f"{args.out}: {changed} 'on its back' count{'' if changed == 1 else 's'} changed", flush=True)
+        return 0
+    if not args.run_dirs:
+        ap.error("pass at least one RUN_DIR (a trial folder holding checkpoint.pt), or --recount")
     if args.episodes < 1:
         ap.error(f"--episodes must be >= 1 (got {args.episodes})")
     missing = [str(d) for d in args.run_dirs if not (d / "checkpoint.pt").is_file()]
     if missing:
         ap.error(f"no checkpoint.pt in {', '.join(missing)}: pass trial folders (e.g. cache/grid/table3/...)")
     store = json.loads(args.out.read_text()) if args.out.exists() else {"runs": [], "data": {}}
+    recount(store)  # entries from before the fold are written back with today's rule beside the new ones
     for d in args.run_dirs:
         key = {"grid": d.resolve().parent.name, "run": d.name, "eval_seed": args.eval_seed, "episodes": args.episodes}
         if any({k: r.get(k) for k in key} == key for r in store["runs"]):

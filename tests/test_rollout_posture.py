@@ -1,4 +1,6 @@
 """scripts/rollout_posture.py: the root's distance, pitch and z from qpos, against hand values and the env."""
+import json
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -40,6 +42,29 @@ def test_posture_by_hand(mod):
     assert got["on_back"] == 0
     q2[:, 2] = -3.0  # on its back (about -pi), the other way round
     assert mod.posture([q1, q2])["on_back"] == 1
+    q2[:, 2] = 6.2  # a full somersault, landed upright again: not on its back
+    assert mod.posture([q2])["on_back"] == 0
+
+
+def test_on_back_folds_the_pitch_into_one_turn(mod):
+    # folded into [-pi, pi): 6.2 -> -0.083 (upright), 4.628 -> -1.655 and 3.3 stay past pi/2, -7.0 -> -0.717
+    assert mod.on_back([6.2, 4.628, 3.3, -3.0, -7.0, 0.2, 1.5]) == 3
+    assert mod.on_back([1.58, -1.58, 2 * np.pi + 1.58]) == 3 and mod.on_back([1.56, -1.56]) == 0
+
+
+def test_recount_fixes_a_store_from_before_the_fold(mod, tmp_path, capsys):
+    def entry(pitch, count):
+        return {"on_back": count, "per_episode": {"pitch": pitch}}
+    store = {"runs": [entry([3.2, 6.2, 7.0], 3), entry([0.1], 0)],
+             "data": {"hopper-medium": entry([0.0, 3.14], 1) | {"parts": {"x": entry([6.3], 1)}}}}
+    out = tmp_path / "p.json"
+    out.write_text(json.dumps(store))
+    assert mod.main(["--recount", "--out", str(out)]) == 0
+    assert "2 'on its back' counts changed" in capsys.readouterr().out
+    got = json.loads(out.read_text())
+    assert [r["on_back"] for r in got["runs"]] == [1, 0]
+    assert got["data"]["hopper-medium"]["on_back"] == 1 and got["data"]["hopper-medium"]["parts"]["x"]["on_back"] == 0
+    assert mod.recount(got) == 0  # counted by today's rule already
 
 
 @pytest.mark.parametrize("env_id", ["HalfCheetah-v5", "Hopper-v5", "Walker2d-v5"])
@@ -108,4 +133,13 @@ def test_bad_input_is_refused_and_nothing_written(mod, tmp_path, capsys):
     with pytest.raises(SystemExit):
         mod.main([str(tmp_path), "--episodes", "0", "--out", str(out)])
     assert "--episodes must be >= 1 (got 0)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        mod.main(["--out", str(out)])
+    assert "pass at least one RUN_DIR" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        mod.main(["--recount", "--out", str(out)])
+    assert "--recount: no posture store at" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        mod.main([str(tmp_path), "--recount", "--out", str(out)])
+    assert "--recount replays nothing" in capsys.readouterr().err
     assert not out.exists()
