@@ -196,6 +196,9 @@ class IQLConfig:
         check_arg("tau", self.tau, lo=0.0, hi=1.0, lo_open=True)
 
 
+CQL_INITS = ("pytorch", "corl")
+
+
 @dataclass(frozen=True)
 class CQLConfig:
     """Conservative Q-Learning, CQL(H) for continuous actions (Kumar et al. 2020), CORL's MuJoCo settings."""
@@ -206,8 +209,10 @@ class CQLConfig:
     tau: float = 5e-3                   # Polyak rate of the target Q networks
     policy_lr_scale: float = 0.1        # the actor's (and entropy's) learning rate = train.lr x this (3e-5 / 3e-4)
     reward_scale: float | str = 1.0     # rewards x this ("act" = 1000 / (max - min episode return)); CORL: raw
+    init: str = "pytorch"               # "pytorch": PyTorch's default initialisation; "corl": CORL's (cql.init_corl)
 
     def __post_init__(self):
+        check_arg("init", self.init, choices=CQL_INITS)
         if self.reward_scale != "act":
             check_arg("reward_scale", self.reward_scale, lo=0.0, lo_open=True, what="or 'act'")
         check_arg("alpha", self.alpha, lo=0.0)

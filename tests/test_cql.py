@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch.distributions import Normal, TanhTransform, TransformedDistribution
 
-from cgm_lite.agents.cql import CQL, LOG_STD_MAX, LOG_STD_MIN, TanhGaussianActor, frozen
+from cgm_lite.agents.cql import CQL, LOG_STD_MAX, LOG_STD_MIN, TanhGaussianActor, frozen, init_corl
 from cgm_lite.config import CQLConfig, MDIConfig, TrainConfig
 from cgm_lite.data.transitions import TransitionSampler
 from cgm_lite.experiments.train import make_optimizer, update_step
@@ -243,14 +243,47 @@ def test_updates_lower_the_critic_loss_on_a_fixed_batch():
     assert last[0] < 0.95 * first[0] and last[1] < 0.8 * first[1] and last[2] < first[2] - 0.2
 
 
+def test_corl_init_by_hand():
+    """cql.init = "corl": each critic's hidden weights orthogonal with gain sqrt(2) (W^T W = 2 I for a tall
+    layer, W W^T = 2 I for a wide one), its output a row of norm 1e-2, every critic bias 0, the targets
+    copies of the critics; the actor's output layer tiny, its bias 0 on the means and -1 on the log-stds,
+    so a new policy's std before the tanh is about e^-1 where PyTorch's default gives about 1."""
+    torch.manual_seed(0)
+    cfg = mlp_cfg(hidden=32, n_layers=3)
+    m = CQL(cfg, CQLConfig(init="corl"))
+    for q, q_t in ((m.q1, m.q1_target), (m.q2, m.q2_target)):
+        lins = [l for l in q if isinstance(l, torch.nn.Linear)]
+        assert len(lins) == 4
+        first = lins[0].weight  # 32 x (OBS + ACT): tall, orthonormal columns x sqrt(2)
+        assert torch.allclose(first.T @ first, 2.0 * torch.eye(first.shape[1]), atol=1e-5)
+        for lin in lins[1:3]:   # 32 x 32
+            assert torch.allclose(lin.weight @ lin.weight.T, 2.0 * torch.eye(32), atol=1e-5)
+        assert lins[-1].weight.norm().item() == pytest.approx(1e-2, rel=1e-5)
+        assert all(torch.count_nonzero(l.bias) == 0 for l in lins)
+        assert state_dicts_equal(q, q_t)
+    out = m.actor.net[-1]
+    bound = 1e-2 * math.sqrt(6.0 / (out.in_features + out.out_features))  # Xavier-uniform's limit
+    assert out.weight.abs().max().item() <= bound
+    assert out.bias.tolist() == [0.0] * ACT + [-1.0] * ACT
+    s = torch.randn(256, OBS)
+    mu, log_std = m.actor.net(s).chunk(2, dim=-1)
+    assert mu.abs().max().item() < 0.05 and (log_std + 1.0).abs().max().item() < 0.05
+    torch.manual_seed(0)
+    d = CQL(cfg)  # PyTorch's default: outputs of order 0.1-1, not pinned to (0, -1)
+    assert d.actor.net(s).chunk(2, dim=-1)[1].add(1.0).abs().max().item() > 0.2
+    a = TanhGaussianActor(cfg)
+    init_corl(a, [])   # the actor alone: the critics' list may be empty
+    assert a.net[-1].bias.tolist() == [0.0] * ACT + [-1.0] * ACT
+
+
 def test_bad_config():
     with pytest.raises(ValueError, match="cfg must be an MLPConfig, got MDIConfig"):
         CQL(MDIConfig(obs_dim=3, act_dim=2))
     for kw, match in (({"alpha": -1.0}, "alpha"), ({"n_actions": 0}, "n_actions"),
                       ({"temperature": 0.0}, "temperature"), ({"policy_lr_scale": 0.0}, "policy_lr_scale"),
-                      ({"tau": 1.5}, "tau"), ({"reward_scale": 0}, "reward_scale")):
+                      ({"tau": 1.5}, "tau"), ({"reward_scale": 0}, "reward_scale"), ({"init": "xavier"}, "init")):
         with pytest.raises(ValueError, match=match):
             CQLConfig(**kw)
     d = CQLConfig()
-    assert (d.alpha, d.n_actions, d.policy_lr_scale, d.reward_scale) == (10.0, 10, 0.1, 1.0)
+    assert (d.alpha, d.n_actions, d.policy_lr_scale, d.reward_scale, d.init) == (10.0, 10, 0.1, 1.0, "pytorch")
     assert CQLConfig(reward_scale="act").reward_scale == "act"

@@ -13,8 +13,9 @@ uniform distribution, pi(.|s) and pi(.|s') (CORL's ``cql_importance_sample``). T
 same batch and pre-update networks; detached inputs and frozen critics in L_pi make each train only its
 own parameters, so one optimiser step on their sum is the three updates (the actor and the entropy
 temperature at ``policy_lr_scale`` times the critics' learning rate, see ``optimizer_groups``).
-Simplifications against CORL's code: PyTorch's default initialisation (not orthogonal), no Lagrange
-variant, 2 x 256 networks like the other MLP agents.
+Simplifications against CORL's code: no Lagrange variant, 2 x 256 networks like the other MLP agents
+(CORL: 3 x 256; ``mlp.n_layers``), PyTorch's default initialisation unless ``cql.init = "corl"``
+(:func:`init_corl`), and the actor's log-std offset a bias, not CORL's two learnt scalars.
 """
 from __future__ import annotations
 
@@ -72,6 +73,26 @@ class TanhGaussianActor(nn.Module):
         return torch.tanh(self.net(states).chunk(2, dim=-1)[0])
 
 
+@torch.no_grad()
+def init_corl(actor: "TanhGaussianActor", critics: list[nn.Sequential]) -> None:
+    """CORL's initialisation of its CQL networks. Critics: every hidden layer orthogonal with gain sqrt(2)
+    and zero bias, the output layer orthogonal with gain 1e-2 and zero bias. Actor: PyTorch's default
+    hidden layers, the output layer Xavier-uniform with gain 1e-2; its bias 0 on the means and -1 on the
+    log-stds (CORL adds a learnt log-std offset that starts at -1): a new policy starts near a = 0 with
+    std e^-1 before the tanh, not PyTorch's std of about 1."""
+    for net in critics:
+        *hidden, out = [m for m in net if isinstance(m, nn.Linear)]
+        for lin in hidden:
+            nn.init.orthogonal_(lin.weight, gain=math.sqrt(2.0))
+            nn.init.zeros_(lin.bias)
+        nn.init.orthogonal_(out.weight, gain=1e-2)
+        nn.init.zeros_(out.bias)
+    out = [m for m in actor.net if isinstance(m, nn.Linear)][-1]
+    nn.init.xavier_uniform_(out.weight, gain=1e-2)
+    out.bias[:actor.act_dim] = 0.0
+    out.bias[actor.act_dim:] = -1.0
+
+
 class CQL(nn.Module):
     """Twin Q with Polyak targets, a tanh-Gaussian actor and its entropy temperature; ``loss(batch)``."""
 
@@ -82,6 +103,8 @@ class CQL(nn.Module):
         h, n, sa = cfg.hidden, cfg.n_layers, cfg.obs_dim + cfg.act_dim
         self.actor = TanhGaussianActor(cfg)
         self.q1, self.q2 = mlp(sa, h, n, 1), mlp(sa, h, n, 1)
+        if cql.init == "corl":
+            init_corl(self.actor, [self.q1, self.q2])
         self.q1_target = copy.deepcopy(self.q1).requires_grad_(False)
         self.q2_target = copy.deepcopy(self.q2).requires_grad_(False)
         self.log_alpha = nn.Parameter(torch.zeros(()))  # SAC's entropy temperature, log scale
