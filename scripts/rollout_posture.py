@@ -31,6 +31,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from cgm_lite.data import load_dataset
 from cgm_lite.data.regenerated import expert_start, parse_name
@@ -145,6 +146,9 @@ def main(argv=None) -> int:
     missing = [str(d) for d in args.run_dirs if not (d / "checkpoint.pt").is_file()]
     if missing:
         ap.error(f"no checkpoint.pt in {', '.join(missing)}: pass trial folders (e.g. cache/grid/table3/...)")
+    # One thread, as the grid's trials evaluate: on two, the sums run in another order and a walker's
+    # episodes can part from the trial's (CQL's walker2d-medium replayed to 46.7, its trial's last point 46.4).
+    torch.set_num_threads(1)
     store = json.loads(args.out.read_text()) if args.out.exists() else {"runs": [], "data": {}}
     recount(store)  # entries from before the fold are written back with today's rule beside the new ones
     for d in args.run_dirs:
