@@ -28,14 +28,14 @@ from pathlib import Path
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from cgm_lite.agents.registry import build_model
+from cgm_lite.agents.registry import build_model, probe_batch
 from cgm_lite.config import preset
 from cgm_lite.experiments.train import make_optimizer, update_step
 from cgm_lite.layers import use_fast_dropout
 from cgm_lite.utils import cpu_description, has_bf16_units, set_seed, write_result
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_updates import ACT, OBS, time_round_robin, window_batch  # noqa: E402
+from bench_updates import ACT, OBS, time_round_robin  # noqa: E402
 
 OUT = Path(__file__).parent / "results" / "throughput.json"
 FLOOR_OUT = Path(__file__).parent / "results" / "throughput_floor.json"
@@ -59,14 +59,14 @@ def make(algo: str, size: str, path: str, train: dict | None = None):
         opt = torch.optim.AdamW(model.parameters(), lr=cfg.train.lr, betas=cfg.train.betas,
                                 weight_decay=cfg.train.weight_decay)  # the per-tensor loop (fused=False)
         sched = torch.optim.lr_scheduler.LambdaLR(opt, lambda s: 1.0)
-    batch = window_batch(cfg.train.batch_size, cfg.model.context)
+    batch = probe_batch("windows", cfg.train.batch_size, cfg.model.context, OBS, ACT)
     return model, (lambda: update_step(model, batch, opt, sched, cfg.train)), cfg
 
 
 def update_flops(algo: str, size: str) -> int:
     """Floating-point operations of one forward + backward (matrix products and attention)."""
     model, _, cfg = make(algo, size, "old")
-    batch = window_batch(cfg.train.batch_size, cfg.model.context)
+    batch = probe_batch("windows", cfg.train.batch_size, cfg.model.context, OBS, ACT)
     with FlopCounterMode(display=False) as counter:
         model.loss(batch).backward()
     return counter.get_total_flops()

@@ -20,48 +20,22 @@ from pathlib import Path
 
 import torch
 
-from cgm_lite.agents.registry import ALGOS, build_model
+from cgm_lite.agents.registry import ALGOS, build_model, probe_batch
 from cgm_lite.config import preset
-from cgm_lite.data.transitions import TransitionBatch
 from cgm_lite.experiments.train import make_optimizer, update_step
 from cgm_lite.mdi.cgm import count_parameters
-from cgm_lite.mdi.windows import WindowBatch
 from cgm_lite.utils import set_seed, write_result
 
 OUT = Path(__file__).parent / "results" / "updates.json"
 OBS, ACT = 11, 3
 
 
-def window_batch(batch_size: int, context: int) -> WindowBatch:
-    g = torch.Generator().manual_seed(0)
-    B, K = batch_size, context
-    mask = torch.ones(B, K, dtype=torch.bool)
-    for b in range(B // 4):                      # a quarter of the windows start mid-window
-        mask[b, : int(torch.randint(1, K, (1,), generator=g))] = False
-    starts = (~mask).sum(1, keepdim=True)
-    timesteps = (torch.arange(K) - starts).clamp(min=0) + 100 * (starts == 0)
-    m = mask.unsqueeze(-1)
-    return WindowBatch(states=torch.randn(B, K, OBS, generator=g) * m,
-                       actions=(torch.rand(B, K, ACT, generator=g) * 2 - 1) * m,
-                       cond=torch.randn(B, K, generator=g) * mask, mask=mask, timesteps=timesteps,
-                       index=torch.zeros(B, K, dtype=torch.long))
-
-
-def transition_batch(batch_size: int) -> TransitionBatch:
-    g = torch.Generator().manual_seed(0)
-    B = batch_size
-    return TransitionBatch(states=torch.randn(B, OBS, generator=g), actions=torch.rand(B, ACT, generator=g) * 2 - 1,
-                           rewards=torch.rand(B, generator=g), next_states=torch.randn(B, OBS, generator=g),
-                           terminals=(torch.rand(B, generator=g) < 0.01).float(), cond=torch.randn(B, generator=g))
-
-
-def make_update(algo: str, size: str, bf16: bool):
+def make_update(algo: str, size: str, bf16: bool | str):
     cfg = preset(size, algo).override({"train": {"bf16": bf16}})
     set_seed(0)
     model = build_model(algo, cfg, OBS, ACT).train()
     opt, sched = make_optimizer(model, cfg.train)
-    windows = ALGOS[algo].batches == "windows"
-    batch = window_batch(cfg.train.batch_size, cfg.model.context) if windows else transition_batch(cfg.train.batch_size)
+    batch = probe_batch(ALGOS[algo].batches, cfg.train.batch_size, cfg.model.context, OBS, ACT)
     return model, cfg, lambda: update_step(model, batch, opt, sched, cfg.train)
 
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, fields, replace
 
-from cgm_lite.utils import check_arg
+from cgm_lite.utils import check_arg, check_precision
 
 # Ablation II of the paper (Fig. 7, Table 7): the letter -> what changes in the MDI module.
 ABLATIONS: dict[str, str] = {
@@ -234,7 +234,7 @@ class TrainConfig:
     weight_decay: float = 1e-4          # AdamW weight decay
     betas: tuple[float, float] = (0.9, 0.999)  # AdamW betas
     grad_clip: float | None = 0.25      # gradient-norm clip (None: no clipping)
-    bf16: bool = False                  # bf16 autocast on the CPU (faster updates here)
+    bf16: bool | str = False            # bf16 autocast: true, false (fp32) or auto (bf16 where the CPU has bf16 units)
     checkpoint_every: int = 1_000       # updates between resumable checkpoints
     log_every: int = 100                # updates between loss reports on the progress bar
 
@@ -246,6 +246,7 @@ class TrainConfig:
         if self.grad_clip is not None:
             check_arg("grad_clip", self.grad_clip, lo=0.0, lo_open=True, what="or None")
         check_arg("weight_decay", self.weight_decay, lo=0.0)
+        check_precision(self.bf16)
         if len(tuple(self.betas)) != 2:
             raise ValueError(f"betas must be two numbers in [0, 1), got {self.betas!r}")
         for b in self.betas:
@@ -322,17 +323,18 @@ PRESETS: dict[str, RunConfig] = {
 # no warm-up, no weight decay, no clipping (the sequence models' clip of 0.25 starves an MLP).
 MLP_TRAIN = {"batch_size": 256, "lr": 3e-4, "warmup_steps": 0, "weight_decay": 0.0, "grad_clip": None}
 
-# The sequence models train under bf16 autocast: measured on hopper-medium-replay, its learning curve
-# matches fp32's within seed noise at ~0.8x the time per update (benchmarks/bench_throughput.py); --fp32
-# turns it off.
-SEQ_TRAIN = {"bf16": True}
+# The sequence models choose their precision by the CPU (utils.choose_bf16): bf16 autocast where the CPU
+# has bf16 units (there a lesson update takes ~0.8x the fp32 time and the hopper-medium-replay learning
+# curve matches fp32's within seed noise), fp32 elsewhere (bf16 is emulated there: several times slower,
+# benchmarks/bench_precision.py). --bf16 / --fp32 force one.
+SEQ_TRAIN = {"bf16": "auto"}
 SEQ = {"lesson": {"train": SEQ_TRAIN}, "paper": {"train": SEQ_TRAIN}}
 
 # Each algorithm's published recipe where it differs from a preset (applied on top of the preset; the
 # flags a user gives come last). Sizes stay the preset's at "lesson", so that algorithms compare at one
 # scale; at "paper" they are the published ones.
 RECIPES: dict[str, dict[str, dict[str, dict]]] = {
-    # CGM, its No-AE ablation and the ACT-style actor train with the preset, in bf16 (SEQ_TRAIN)
+    # CGM, its No-AE ablation and the ACT-style actor train with the preset, precision by the CPU (SEQ_TRAIN)
     "cgm": SEQ, "cgm-noae": SEQ, "act": SEQ,
     # Decision Transformer (Chen et al. 2021), MuJoCo: 3 layers, 1 head, 128 wide, 100k updates
     "dt": {"lesson": SEQ["lesson"],

@@ -130,6 +130,32 @@ def has_bf16_units(cpu: str) -> bool:
     return "bf16 units:" in cpu
 
 
+def check_precision(setting) -> bool | str:
+    """``setting`` if it is a value of ``TrainConfig.bf16`` (True, False or "auto"; 1 or "yes" are not),
+    else a ValueError saying what is allowed."""
+    if not (isinstance(setting, bool) or setting == "auto"):
+        raise ValueError(f"bf16 must be true (bf16 autocast), false (fp32) or 'auto' (bf16 where the CPU has "
+                         f"bf16 units, fp32 elsewhere), got {setting!r}")
+    return setting
+
+
+def choose_bf16(setting: bool | str, cpu: str | None = None) -> tuple[bool, str]:
+    """The precision rule of the sequence models: (train under bf16 autocast?, why), for a setting of
+    ``TrainConfig.bf16``. True / False force bf16 / fp32; "auto" takes bf16 only on a CPU with bf16 matrix
+    units (AMX or AVX512-BF16), where it is faster than fp32; without them bf16 is emulated and several times
+    slower (benchmarks/bench_precision.py), so "auto" takes fp32. ``cpu``: as :func:`cpu_description`
+    words it (this machine's if None)."""
+    check_precision(setting)
+    if setting is True:
+        return True, "bf16 autocast (asked for)"
+    if setting is False:
+        return False, "fp32 (asked for)"
+    cpu = cpu_description() if cpu is None else cpu
+    if has_bf16_units(cpu):
+        return True, f"bf16 autocast (auto: this CPU has bf16 units, {cpu})"
+    return False, f"fp32 (auto: this CPU has no bf16 units, where bf16 is emulated and slower; {cpu})"
+
+
 PRINT_RESULT_CHARS = 2000  # write_result prints a result up to this size, and only its path above it
 
 
@@ -210,12 +236,13 @@ class StagedProgress:
     Time left = the running stage's (from its own measured rate) + the estimates of the stages still to
     come, scaled by how much faster or slower than estimated the finished stages of ``calibrate_from``
     estimated seconds or more ran on this machine (short stages say little about long ones: model set-up,
-    imports). On a terminal one line is redrawn; in a log file or CI a line is written every ``every``
+    imports); a stage named in ``measured`` was estimated from a timing on this machine and is not scaled. On a terminal one line is redrawn; in a log file or CI a line is written every ``every``
     percent."""
 
     def __init__(self, stages: list[tuple[str, str | None, float]], every: float = 5.0, file=None,
-                 tty: bool | None = None, calibrate_from: float = 30.0):
+                 tty: bool | None = None, calibrate_from: float = 30.0, measured: tuple[str, ...] = ()):
         self.calibrate_from = calibrate_from
+        self.measured = set(measured)  # stages whose estimates were timed on this machine: never rescaled
         self.names = [s[0] for s in stages]
         self.opened_by = {s[0]: s[1] for s in stages}
         self.estimate = {s[0]: max(float(s[2]), 0.0) for s in stages}
@@ -263,16 +290,20 @@ class StagedProgress:
         est = sum(self.estimate[n] for n in done)
         return sum(self.actual[n] for n in done) / est if est else 1.0
 
+    def _scaled(self, name: str) -> float:
+        """A stage's estimate on this machine: as timed here, or the reference cost x :meth:`speed`."""
+        return self.estimate[name] * (1.0 if name in self.measured else self.speed())
+
     def seconds_left(self) -> float:
         later = [n for n in self.names if n not in self.actual and n != self.current]
-        left = self.speed() * sum(self.estimate[n] for n in later)
+        left = sum(self._scaled(n) for n in later)
         if self.current is not None and self.current not in self.actual:
             elapsed = time.time() - self.started
             if self.part_total and self.part_n > self.part_n0:
                 rate = (self.part_n - self.part_n0) / max(time.time() - self.part_t0, 1e-9)
                 left += (self.part_total - self.part_n) / rate
             else:
-                left += max(self.speed() * self.estimate[self.current] - elapsed, 0.0)
+                left += max(self._scaled(self.current) - elapsed, 0.0)
         return left
 
     def fraction(self) -> float:

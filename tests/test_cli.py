@@ -287,3 +287,28 @@ def test_quick_trains_the_demo_length_and_says_it_is_not_converged(monkeypatch, 
     assert cgm_lite.cli.main(base + ["--quick", "--steps", "500"]) == 0  # --steps wins
     assert [c.train.steps for c in seen] == [20_000, QUICK_STEPS, 500] and QUICK_STEPS == 3000
     assert seen[1] == preset("lesson", "cgm").override({"train": {"steps": QUICK_STEPS}})
+
+
+def test_the_precision_line_says_what_auto_picks_here_or_what_a_flag_forced(tmp_path):
+    from cgm_lite.utils import choose_bf16
+    A = cgm_lite.cli.agents
+    args = parse("--out", str(tmp_path / "run"))
+    assert A.precision_line(args, A.run_config(args)) == f"precision: {choose_bf16('auto')[1]}"
+    forced = parse("--out", str(tmp_path / "run"), "--fp32")
+    assert A.precision_line(forced, A.run_config(forced)) == "precision: fp32 (asked for)"
+    bc = parse("--out", str(tmp_path / "run"), algo="bc")
+    assert "MLP agents train in fp32" in A.precision_line(bc, A.run_config(bc))
+
+
+def test_the_training_stage_is_estimated_from_updates_timed_here(tmp_path):
+    """The pipeline times a few updates of the run's own model in its precision, and the training stage's
+    estimate is updates x that (+ the evaluations), not a cost measured on another kind of machine."""
+    A = cgm_lite.cli.agents
+    args = parse("--out", str(tmp_path / "run"), "--steps", "100", "--eval-every", "0")
+    cfg = A.run_config(args)
+    sec = A.training_seconds_per_update(args, cfg)
+    assert 1e-4 < sec < 5
+    stages = dict((name, est) for name, _, est in A.pipeline_stages(args, cfg, per_update=0.5))
+    assert stages["training"] == pytest.approx(100 * 0.5)
+    table = dict((name, est) for name, _, est in A.pipeline_stages(args, cfg))
+    assert table["training"] == pytest.approx(100 * A.SECONDS_PER_UPDATE["windows"])

@@ -178,23 +178,31 @@ def test_rvs_recipe_at_paper():
 def test_dt_recipe():
     paper, lesson = preset("paper", "dt"), preset("lesson", "dt")
     assert (paper.model.n_layers, paper.model.n_heads, paper.model.embed_dim) == (3, 1, 128)
-    # the paper's optimiser in bf16, DT's 100k updates
-    assert paper.train == replace(preset("paper").train, steps=100_000, bf16=True)
-    # at lesson: the preset's size (algorithms compare at one scale), in bf16
-    assert lesson == preset("lesson").override({"train": {"bf16": True}})
+    # the paper's optimiser, precision by the CPU, DT's 100k updates
+    assert paper.train == replace(preset("paper").train, steps=100_000, bf16="auto")
+    # at lesson: the preset's size (algorithms compare at one scale), precision by the CPU
+    assert lesson == preset("lesson").override({"train": {"bf16": "auto"}})
     assert (lesson.model.embed_dim, lesson.model.n_layers, lesson.model.n_heads) == (64, 1, 2)
 
 
 @pytest.mark.parametrize("algo", ["cgm", "cgm-noae", "act"])
-def test_the_other_sequence_models_get_the_preset_in_bf16(algo):
+def test_the_other_sequence_models_get_the_preset_with_the_precision_chosen_by_the_cpu(algo):
     for name in ("lesson", "paper"):
-        assert preset(name, algo) == preset(name).override({"train": {"bf16": True}})
+        assert preset(name, algo) == preset(name).override({"train": {"bf16": "auto"}})
         assert preset(name).train.bf16 is False  # the preset itself (notebooks) stays fp32
 
 
 @pytest.mark.parametrize("algo", ["bc", "rvs", "iql", "cql"])
 def test_the_mlp_agents_train_in_fp32(algo):
     assert preset("lesson", algo).train.bf16 is False and preset("paper", algo).train.bf16 is False
+
+
+@pytest.mark.parametrize("bad", [1, 0, "yes", "bf16", None, 1.0])
+def test_a_precision_other_than_true_false_or_auto_is_refused(bad):
+    with pytest.raises(ValueError, match="bf16 must be true .* false .* or 'auto'"):
+        TrainConfig(bf16=bad)
+    for good in (True, False, "auto"):
+        assert TrainConfig(bf16=good).bf16 == good
 
 
 def test_an_unknown_algorithm_is_refused_by_preset():

@@ -109,7 +109,7 @@ def test_trial_config_is_the_recipe_with_the_spec_on_top():
     s = spec(algos=["cgm", "bc"], variants=["full", "c"], overrides={"train": {"lr": 5e-4}}, updates=1234)
     by_id = {t.id: G.trial_config(s, t) for t in G.trials(s)}
     c = by_id["hopper-medium-replay__cgm-c__seed0"]
-    assert (c.model.ablation, c.train.steps, c.train.lr, c.train.bf16) == ("c", 1234, 5e-4, True)
+    assert (c.model.ablation, c.train.steps, c.train.lr, c.train.bf16) == ("c", 1234, 5e-4, "auto")
     b = by_id["hopper-medium-replay__bc__seed0"]
     assert (b.model.ablation, b.train.steps, b.train.batch_size, b.train.bf16) == (None, 1234, 256, False)
 
@@ -129,14 +129,15 @@ NO_UNITS = "Intel(R) Xeon(R) Processor @ 2.00GHz, no bf16 units"
 
 
 def test_bf16_trials_on_a_cpu_without_bf16_units_are_warned_about():
-    s = spec(algos=["cgm", "bc"])                       # cgm trains in bf16 by its recipe, bc in fp32
+    s = spec(algos=["cgm", "bc"], overrides={"train": {"bf16": True}})   # bf16 forced; bc's loss stays fp32
     todo = G.trials(s)
     msg = G.bf16_warning(s, todo, NO_UNITS)
-    assert "1 of the 2 trials to run train with bf16" in msg and "bf16 = false" in msg and NO_UNITS in msg
+    assert "2 of the 2 trials to run train with bf16" in msg and "bf16 = false" in msg and NO_UNITS in msg
     assert G.bf16_warning(s, todo, AMX) is None
-    assert G.bf16_warning(s, [t for t in todo if t.algo == "bc"], NO_UNITS) is None
     fp32 = spec(algos=["cgm"], overrides={"train": {"bf16": False}})
     assert G.bf16_warning(fp32, G.trials(fp32), NO_UNITS) is None
+    auto = spec(algos=["cgm", "bc"])                  # the recipe's "auto": fp32 on such a CPU, no warning
+    assert G.bf16_warning(auto, G.trials(auto), NO_UNITS) is None
 
 
 # ---- the results store ----
@@ -261,7 +262,7 @@ def test_run_order_puts_trials_that_continue_first_furthest_on_first(tmp_path):
 def test_park_and_unpark_skip_checkpoints_of_other_settings_or_unreadable(tmp_path, capsys):
     import torch
     fp32 = spec(seeds=[0, 1], overrides={"train": {"bf16": False}})
-    bf16 = spec(seeds=[0, 1])
+    bf16 = spec(seeds=[0, 1], overrides={"train": {"bf16": True}})
     t0, t1 = G.trials(fp32)
     cache, parked = tmp_path / "cache", tmp_path / "parked"
     (cache / "t" / t0.id).mkdir(parents=True)
@@ -281,7 +282,7 @@ def test_park_and_unpark_skip_checkpoints_of_other_settings_or_unreadable(tmp_pa
 
 def test_unpark_keeps_an_unusable_cache_checkpoint_aside(tmp_path, capsys):
     import torch
-    fp32, bf16 = spec(seeds=[0], overrides={"train": {"bf16": False}}), spec(seeds=[0])
+    fp32, bf16 = spec(seeds=[0], overrides={"train": {"bf16": False}}), spec(seeds=[0], overrides={"train": {"bf16": True}})
     (t0,) = G.trials(fp32)
     cache, parked = tmp_path / "cache", tmp_path / "parked"
     fake_checkpoint(parked / "t" / t0.id, 40, b"P")

@@ -63,7 +63,11 @@ def test_doctor_passes_here():
     assert "rendering        works" in p.stdout
     from cgm_lite.utils import cpu_description
     line = next(x for x in p.stdout.splitlines() if x.startswith("CPU "))
-    assert cpu_description() in line and (("--fp32" in line) == ("no bf16 units" in line))
+    assert cpu_description() in line
+    # the precision "auto" picks here, with its reason: fp32 exactly where the CPU has no bf16 units
+    chosen = next(x for x in p.stdout.splitlines() if x.startswith("precision "))
+    assert ("train in fp32 (auto: this CPU has no bf16 units" in chosen) == ("no bf16 units" in line)
+    assert ("train in bf16 autocast (auto: this CPU has bf16 units" in chosen) == ("no bf16 units" not in line)
 
 
 @needs_render

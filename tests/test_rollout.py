@@ -239,6 +239,8 @@ def test_cli_train_then_evaluate(tmp_path):
     p = run("train", "--dataset", "hopper-medium-replay", "--size", "2000", "--algo", "bc", "--steps", "5",
             "--eval-every", "5", "--out", str(tmp_path))
     assert p.returncode == 0, p.stderr
+    # the first line: what the run trains in
+    assert p.stdout.splitlines()[0] == "[train] bc on hopper-medium-replay; precision: fp32 (the MLP agents train in fp32 in every recipe)"
     assert "update       5: normalised" in p.stdout  # the learning curve, printed
     assert [c["step"] for c in torch.load(tmp_path / "checkpoint.pt", weights_only=True)["curve"]] == [5]
     p = run("evaluate", "--checkpoint", str(tmp_path / "checkpoint.pt"), "--episodes", "2",

@@ -2,6 +2,7 @@
 the one update (clipping or not, optimiser groups, the after_update hook)."""
 import copy
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -415,3 +416,79 @@ def test_resume_refuses_other_settings_but_allows_a_longer_run(tmp_path):
         train(m, s, CFG, out_dir=tmp_path, progress=False, extra={"run_config": other})
     longer = _preset("lesson").override({"train": {"steps": 99}}).to_dict()
     train(m, s, CFG, out_dir=tmp_path, progress=False, extra={"run_config": longer})  # accepted
+
+
+# ---- precision: "auto" decided once, at the start, and kept by a resume ----
+
+AMX = "Intel(R) Xeon(R) Platinum 8480+, bf16 units: amx_bf16 avx512_bf16"
+NO_UNITS = "AMD EPYC, no bf16 units"
+
+
+def test_choose_bf16_takes_bf16_only_on_a_cpu_with_bf16_units_unless_forced():
+    from cgm_lite.utils import choose_bf16
+    assert choose_bf16("auto", AMX)[0] is True and "has bf16 units" in choose_bf16("auto", AMX)[1]
+    use, why = choose_bf16("auto", NO_UNITS)
+    assert use is False and why.startswith("fp32 (auto: this CPU has no bf16 units") and NO_UNITS in why
+    assert choose_bf16(True, NO_UNITS) == (True, "bf16 autocast (asked for)")
+    assert choose_bf16(False, AMX) == (False, "fp32 (asked for)")
+    with pytest.raises(ValueError, match="bf16 must be true"):
+        choose_bf16(1, AMX)
+
+
+def test_auto_precision_is_recorded_and_a_resume_keeps_it_on_another_cpu(tmp_path, monkeypatch):
+    """A run started with "auto" on a CPU with bf16 units trains under bf16 autocast; resumed on a CPU
+    without them it goes on in bf16 and ends bit-identical to an uninterrupted bf16 run (not to an fp32 one)."""
+    import cgm_lite.utils as U
+    auto, bf16, fp32 = (replace(CFG, bf16=b) for b in ("auto", True, False))
+    m_bf, s_bf = setup()
+    ref = train(m_bf, s_bf, bf16, out_dir=tmp_path / "bf16", progress=False)
+    m_fp, s_fp = setup()
+    train(m_fp, s_fp, fp32, out_dir=tmp_path / "fp32", progress=False)
+    assert not state_dicts_equal(m_bf, m_fp)  # the two precisions give other weights: the test can tell
+
+    monkeypatch.setattr(U, "cpu_description", lambda cpuinfo=None: AMX)
+    m1, s1 = setup()
+    part = train(m1, s1, auto, out_dir=tmp_path / "auto", progress=False, stop_after=5)
+    assert part.precision["bf16"] is True and "has bf16 units" in part.precision["why"]
+    assert load_checkpoint(tmp_path / "auto" / "checkpoint.pt")["precision"]["bf16"] is True
+    monkeypatch.setattr(U, "cpu_description", lambda cpuinfo=None: NO_UNITS)
+    m2, s2 = setup()
+    rest = train(m2, s2, auto, out_dir=tmp_path / "auto", progress=False)
+    assert rest.precision["bf16"] is True and rest.precision["why"].endswith("kept from the checkpoint")
+    assert rest.losses == ref.losses and state_dicts_equal(m2, m_bf)
+    m3, s3 = setup()  # a fresh "auto" run on the CPU without units trains in fp32
+    fresh = train(m3, s3, auto, out_dir=tmp_path / "auto2", progress=False)
+    assert fresh.precision["bf16"] is False and state_dicts_equal(m3, m_fp)
+
+
+def test_a_checkpoint_without_a_recorded_precision_keeps_the_one_it_trained_in():
+    from cgm_lite.experiments.train import run_precision
+    old = {"train_config": {"bf16": True}}  # written before the rule: a True / False setting
+    assert run_precision(TrainConfig(bf16="auto"), old)["bf16"] is True
+    assert run_precision(TrainConfig(bf16="auto"), {"train_config": {"bf16": False}})["bf16"] is False
+
+
+def test_peek_precision_reads_the_checkpoint_a_command_would_resume(tmp_path, monkeypatch):
+    import cgm_lite.utils as U
+    from cgm_lite.experiments.train import peek_precision
+    auto = replace(CFG, bf16="auto")
+    monkeypatch.setattr(U, "cpu_description", lambda cpuinfo=None: NO_UNITS)
+    assert peek_precision(auto, tmp_path / "none") == {"bf16": False, "why": U.choose_bf16("auto", NO_UNITS)[1]}
+    m, s = setup()
+    monkeypatch.setattr(U, "cpu_description", lambda cpuinfo=None: AMX)
+    train(m, s, auto, out_dir=tmp_path / "run", progress=False, stop_after=2)
+    monkeypatch.setattr(U, "cpu_description", lambda cpuinfo=None: NO_UNITS)
+    assert peek_precision(auto, tmp_path / "run")["bf16"] is True
+
+
+def test_seconds_per_update_times_a_copy_and_leaves_model_and_rngs_alone():
+    from cgm_lite.agents.registry import probe_batch
+    from cgm_lite.experiments.train import seconds_per_update
+    m, _ = setup()
+    before = copy.deepcopy(m.state_dict())
+    rng = torch.get_rng_state()
+    batch = probe_batch("windows", 8, 5, 5, 2)
+    sec = seconds_per_update(m, batch, CFG, updates=3, warmup=1)
+    assert 0 < sec < 5
+    assert all(torch.equal(a, b) for a, b in zip(before.values(), m.state_dict().values()))
+    assert torch.equal(rng, torch.get_rng_state())

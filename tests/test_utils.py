@@ -254,3 +254,16 @@ def test_the_machine_kind_names_the_model_and_the_simd_flags():
     info = "model name\t: Some CPU @ 2GHz\nflags\t\t: fpu avx2 fma sse4_2 avx512f\n"
     assert utils.machine_kind(info) == "Some CPU @ 2GHz, no bf16 units (avx512f avx2 fma)"
     assert utils.machine_kind("model name\t: Old CPU\nflags\t: sse2\n") == "Old CPU, no bf16 units (no SIMD flags read)"
+
+
+def test_a_stage_timed_on_this_machine_is_not_rescaled_by_the_others_speed():
+    # "gen" estimated 40 s but took 80 s: the machine looks 2x slower than the reference costs
+    p = utils.StagedProgress([("gen", None, 40.0), ("fit", None, 50.0), ("training", None, 100.0)],
+                             file=io.StringIO(), tty=False, measured=("training",))
+    p.actual = {"gen": 80.0}
+    assert p.speed() == 2.0
+    assert p.seconds_left() == pytest.approx(2.0 * 50.0 + 100.0)  # fit rescaled, training as timed
+    q = utils.StagedProgress([("gen", None, 40.0), ("fit", None, 50.0), ("training", None, 100.0)],
+                             file=io.StringIO(), tty=False)
+    q.actual = {"gen": 80.0}
+    assert q.seconds_left() == pytest.approx(2.0 * 150.0)

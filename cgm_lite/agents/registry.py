@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
+import torch
 from torch import nn
 
 from cgm_lite.agents.bc import BCPolicy
@@ -27,7 +28,9 @@ from cgm_lite.agents.dt import DecisionTransformer
 from cgm_lite.agents.iql import IQL
 from cgm_lite.agents.rvs import RvSPolicy
 from cgm_lite.config import RunConfig
+from cgm_lite.data.transitions import TransitionBatch
 from cgm_lite.mdi.cgm import CGM
+from cgm_lite.mdi.windows import WindowBatch
 from cgm_lite.utils import check_arg
 
 RTG_SCALE = 1000.0  # DT divides returns-to-go by ~1000 before embedding them
@@ -76,3 +79,28 @@ def algo_spec(name: str) -> Algo:
 def build_model(algo: str, cfg: RunConfig, obs_dim: int, act_dim: int) -> nn.Module:
     """The network of ``algo`` for data with ``obs_dim`` observations and ``act_dim`` actions."""
     return algo_spec(algo).build(cfg, obs_dim, act_dim)
+
+
+def probe_batch(batches: str, batch_size: int, context: int, obs_dim: int, act_dim: int, seed: int = 0):
+    """A batch of random numbers with the shapes of a real one, for timing an update (the benchmarks, the
+    pipeline's time estimate): ``batches`` "windows" (``batch_size`` windows of ``context`` steps, a quarter
+    of them left-padded as an episode's first steps are) or "transitions"."""
+    check_arg("batches", batches, choices=("windows", "transitions"))
+    g = torch.Generator().manual_seed(seed)
+    B, K = batch_size, context
+    if batches == "transitions":
+        return TransitionBatch(states=torch.randn(B, obs_dim, generator=g),
+                               actions=torch.rand(B, act_dim, generator=g) * 2 - 1,
+                               rewards=torch.rand(B, generator=g), next_states=torch.randn(B, obs_dim, generator=g),
+                               terminals=(torch.rand(B, generator=g) < 0.01).float(),
+                               cond=torch.randn(B, generator=g))
+    mask = torch.ones(B, K, dtype=torch.bool)
+    for b in range(B // 4):                      # a quarter of the windows start mid-window
+        mask[b, : int(torch.randint(1, K, (1,), generator=g))] = False
+    starts = (~mask).sum(1, keepdim=True)
+    timesteps = (torch.arange(K) - starts).clamp(min=0) + 100 * (starts == 0)
+    m = mask.unsqueeze(-1)
+    return WindowBatch(states=torch.randn(B, K, obs_dim, generator=g) * m,
+                       actions=(torch.rand(B, K, act_dim, generator=g) * 2 - 1) * m,
+                       cond=torch.randn(B, K, generator=g) * mask, mask=mask, timesteps=timesteps,
+                       index=torch.zeros(B, K, dtype=torch.long))

@@ -10,27 +10,33 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
-from cgm_lite.agents.registry import ALGOS
+import torch
+
+from cgm_lite.agents.registry import ALGOS, build_model, probe_batch
 from cgm_lite.cli.flags import add_config_flags, config_changes
 from cgm_lite.config import DEFAULT_PRESET, PRESETS, QUICK_STEPS, preset
 from cgm_lite.data import load_dataset
 from cgm_lite.data.regenerated import cache_path, recipe
 from cgm_lite.experiments.pipeline import EVAL_EPISODES, EVAL_SEED, load_agent, train_agent
 from cgm_lite.experiments.rollout import evaluate
+from cgm_lite.experiments.train import peek_precision, seconds_per_update
 from cgm_lite.utils import StagedProgress, atomic_write_bytes, atomic_write_json
 
 ALIASES = {"--steps": "train.steps", "--lam": "gae.lam", "--bf16": "train.bf16"}
 PIPELINE_EVAL_EVERY = 2500  # the pipeline's learning curve: an evaluation every 2,500 updates
 
-# What the pipeline's time-left display expects a stage to cost before it starts, in seconds per unit,
-# measured on the 2-core reference machine with one thread (the bf16 trials of data/results/table3_bf16/
-# and the `pipeline` logs of 2026-12-16). Only stages not yet started use them, scaled by how fast this
-# machine ran the finished ones; a running stage is timed by its own rate.
+# What the pipeline's time-left display expects a stage to cost before it starts, in seconds per unit, on
+# a 2-core machine with one thread. Only stages not yet started use them, scaled by how fast this machine ran
+# the finished ones; a running stage is timed by its own rate. The training stage is not taken from here:
+# a few of its updates are timed on this machine, in the run's precision, before the plan is made
+# (training_seconds_per_update); SECONDS_PER_UPDATE stands in only where that timing cannot be made.
 SECONDS_PER = {"transition generated": 1 / 6500, "V update": 1 / 410, "c(s) update": 1 / 460,
                "transition relabelled": 1e-5, "episode step": 2e-4}
-SECONDS_PER_UPDATE = {"windows": 0.035, "bc": 0.0022, "rvs": 0.0022, "iql": 0.0086, "cql": 0.1}
+SECONDS_PER_UPDATE = {"windows": 0.05, "bc": 0.0022, "rvs": 0.0022, "iql": 0.0086, "cql": 0.1}
+PROBE_UPDATES = 8  # updates timed for the training stage's estimate
 
 
 def add_run_args(p, algo_default: str | None = None, eval_every: int = 0) -> None:
@@ -53,7 +59,8 @@ def add_run_args(p, algo_default: str | None = None, eval_every: int = 0) -> Non
                    help=f"a demo of a few minutes: {QUICK_STEPS} updates unless --steps says otherwise (the "
                         "agent is not trained to convergence)")
     p.add_argument("--fp32", dest="train.bf16", action="store_false", default=argparse.SUPPRESS,
-                   help="train in fp32 (the sequence models default to bf16 autocast); = --no-bf16")
+                   help="train in fp32 (= --no-bf16; the sequence models' default, auto, takes bf16 autocast "
+                        "only on a CPU with bf16 units, see `doctor`)")
 
 
 def add_arguments(command: str, parser) -> None:
@@ -91,14 +98,29 @@ def run_config(args):
     return preset(args.preset, args.algo).override(changes)
 
 
-def _train(args, ds=None):
+def run_folder(args) -> Path:
+    """The run folder: ``--out``, or runs/<dataset>[-<size>]-<algo>-<preset>-seed<seed>."""
+    size = f"-{args.size}" if args.size else ""
+    return args.out or Path("runs") / f"{args.dataset}{size}-{args.algo}-{args.preset}-seed{args.seed}"
+
+
+def precision_line(args, cfg) -> str:
+    """What the run trains in and why (its first line): the CPU's choice for "auto", what a flag forced, or
+    what the checkpoint it resumes started with."""
+    if ALGOS[args.algo].batches != "windows":
+        return "precision: fp32 (the MLP agents train in fp32 in every recipe)"
+    return f"precision: {peek_precision(cfg.train, run_folder(args))['why']}"
+
+
+def _train(args, ds=None, announce: bool = True):
     cfg = run_config(args)
+    out = run_folder(args)
+    if announce:
+        print(f"[train] {args.algo} on {args.dataset}; {precision_line(args, cfg)}", flush=True)
     if args.quick:
         print(f"--quick: {cfg.train.steps} updates, a demo: the agent is NOT trained to convergence (the "
               f"{args.preset} preset trains {preset(args.preset, args.algo).train.steps}; see README)")
     ds = load_dataset(args.dataset, size=args.size, seed=0) if ds is None else ds
-    size = f"-{args.size}" if args.size else ""
-    out = args.out or Path("runs") / f"{args.dataset}{size}-{args.algo}-{args.preset}-seed{args.seed}"
     res = train_agent(ds, args.algo, cfg, seed=args.seed, out_dir=out, eval_every=args.eval_every,
                       eval_episodes=args.episodes)
     for p in res.curve:
@@ -120,15 +142,39 @@ def _evaluate(args, quiet: bool = False):
     return 0
 
 
-def pipeline_stages(args, cfg) -> list[tuple[str, str | None, float]]:
+def training_seconds_per_update(args, cfg) -> float | None:
+    """Seconds one training update of ``args.algo`` takes on this machine, in the precision the run will
+    train in (:func:`cgm_lite.experiments.train.peek_precision`): :data:`PROBE_UPDATES` updates timed on a
+    batch of the data's shapes (about a second). None where the env's observation is not a flat vector
+    (the mazes), whose sizes are known only once the data is loaded."""
+    import gymnasium as gym
+    env = gym.make(recipe(args.dataset, args.size, 0)["env_id"])
+    space_o, space_a = env.observation_space, env.action_space
+    env.close()
+    if not isinstance(space_o, gym.spaces.Box) or len(space_o.shape) != 1:
+        return None
+    obs_dim, act_dim = int(space_o.shape[0]), int(space_a.shape[0])
+    spec = ALGOS[args.algo]
+    train_cfg = replace(cfg.train, bf16=peek_precision(cfg.train, run_folder(args))["bf16"])
+    context = cfg.model.context if spec.batches == "windows" else 1
+    batch = probe_batch(spec.batches, train_cfg.batch_size, context, obs_dim, act_dim)
+    rng = torch.get_rng_state()
+    model = build_model(args.algo, cfg, obs_dim, act_dim)
+    torch.set_rng_state(rng)  # the run's own model is built from its seed later
+    return seconds_per_update(model, batch, train_cfg, updates=PROBE_UPDATES)
+
+
+def pipeline_stages(args, cfg, per_update: float | None = None) -> list[tuple[str, str | None, float]]:
     """The pipeline's stages for :class:`cgm_lite.utils.StagedProgress`: (name, the progress bar that does
-    the work, estimated seconds from :data:`SECONDS_PER`). CGM and ACT have the advantage stage."""
+    the work, estimated seconds). The training stage costs ``per_update`` seconds an update (timed here by
+    :func:`training_seconds_per_update`; :data:`SECONDS_PER_UPDATE` where None), the others
+    :data:`SECONDS_PER`. CGM and ACT have the advantage stage."""
     n = sum(k for _, k in recipe(args.dataset, args.size, 0)["segments"])  # transitions
     cached = cache_path(args.dataset, args.size, 0).exists()
     updates = cfg.train.steps
-    # an algo without a measured cost is estimated like the dearest MLP agent until its own rate shows
-    per_update = SECONDS_PER_UPDATE.get("windows" if ALGOS[args.algo].batches == "windows" else args.algo,
-                                        max(SECONDS_PER_UPDATE.values()))
+    if per_update is None:  # an algo without a cost here is estimated like the dearest until its rate shows
+        per_update = SECONDS_PER_UPDATE.get("windows" if ALGOS[args.algo].batches == "windows" else args.algo,
+                                            max(SECONDS_PER_UPDATE.values()))
     evals = updates // args.eval_every if args.eval_every else 0
     episode = args.episodes * 1000 * SECONDS_PER["episode step"]  # at most 1000 steps an episode
     stages = [("dataset", "generating", 0.0 if cached else n * SECONDS_PER["transition generated"])]
@@ -149,12 +195,15 @@ def _pipeline(args):
     checkpoint)."""
     t0 = time.time()
     cfg = run_config(args)  # a bad setting fails before any work
-    plan = pipeline_stages(args, cfg)
-    print(f"[pipeline] {args.algo} on {args.dataset}: " + " -> ".join(s[0] for s in plan), flush=True)
-    with StagedProgress(plan) as display:
+    print(f"[pipeline] {args.algo} on {args.dataset}; {precision_line(args, cfg)}", flush=True)
+    per_update = training_seconds_per_update(args, cfg)
+    plan = pipeline_stages(args, cfg, per_update)
+    timed = f" ({per_update * 1000:.0f} ms an update, timed here)" if per_update is not None else ""
+    print(f"[pipeline] stages: " + " -> ".join(s[0] for s in plan) + timed, flush=True)
+    with StagedProgress(plan, measured=("training",) if per_update is not None else ()) as display:
         display.start("dataset")
         ds = load_dataset(args.dataset, size=args.size, seed=0)
-        ckpt = _train(args, ds)
+        ckpt = _train(args, ds, announce=False)
         display.start("evaluation")
         out = Path(ckpt).parent
         _evaluate(argparse.Namespace(checkpoint=ckpt, episodes=args.episodes, seed=EVAL_SEED, sequential=False,

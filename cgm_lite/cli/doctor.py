@@ -8,7 +8,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 import cgm_lite
 from cgm_lite import glbackend
-from cgm_lite.utils import cpu_description, has_bf16_units
+from cgm_lite.utils import choose_bf16, cpu_description
 
 def add_arguments(command: str, doc) -> None:
     doc.add_argument("--no-render", action="store_true", help="do not require off-screen rendering")
@@ -51,9 +51,8 @@ def run(check_render: bool = True, out=print) -> int:
     except Exception:
         pass
     cpu = cpu_description()
-    advice = ("" if has_bf16_units(cpu) else
-              "  -> the sequence models' bf16 default is slower here: `--fp32` trains ~1.7x faster")
-    out(f"CPU              {cpu}{advice}")
+    out(f"CPU              {cpu}")
+    out(f"precision        the sequence models train in {choose_bf16('auto', cpu)[1]}; --bf16 / --fp32 force one")
     try:
         import imageio_ffmpeg
         out(f"ffmpeg           {imageio_ffmpeg.get_ffmpeg_exe()}")

@@ -34,7 +34,7 @@ def field_comments(cls) -> dict[str, str]:
 def _parser_for(tp):
     """(argparse keyword arguments) for a field's type."""
     origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if tp is bool:
+    if tp is bool or set(args) == {bool, str}:  # bool | str: train.bf16, whose "auto" is the flag left out
         return {"action": argparse.BooleanOptionalAction}
     if tp in (int, float, str):
         return {"type": tp}

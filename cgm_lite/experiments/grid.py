@@ -373,7 +373,7 @@ def run_trial(spec_dict: dict, trial: dict, results_dir: str, cache_dir: str) ->
     result = {"format": RESULT_FORMAT, "trial": asdict(trial), "id": trial.id, "spec": spec.to_dict(),
               "dataset_fingerprint": dataset_fingerprint(ds), "dataset_arrays": dataset_arrays_hash(ds),
               "versions": versions(),
-              "updates": res.steps, "curve": res.curve, "eval_seed": EVAL_SEED,
+              "updates": res.steps, "curve": res.curve, "eval_seed": EVAL_SEED, "precision": res.precision,
               "score": {"normalized_mean": last["normalized_mean"], "normalized_std": last["normalized_std"],
                         "return_mean": last["return_mean"], "step": last["step"],
                         "rule": "last point of the learning curve (no checkpoint selection)"}
@@ -443,13 +443,13 @@ def bf16_warning(spec: GridSpec, trials: list[Trial], cpu: str) -> str | None:
     its finished trials used it, and one table should not mix precisions."""
     if has_bf16_units(cpu):
         return None
-    slow = [t for t in trials if trial_config(spec, t).train.bf16]
+    slow = [t for t in trials if trial_config(spec, t).train.bf16 is True]  # "auto" takes fp32 on such a CPU
     if not slow:
         return None
     return (f"[grid] warning: {len(slow)} of the {len(trials)} trials to run train with bf16 autocast, and this "
-            f"CPU ({cpu}) has none: here bf16 is ~1.7x slower per update than fp32. The spec's recipe is "
-            f"kept; run this spec on a CPU with amx_bf16 or avx512_bf16 (`python -m cgm_lite doctor` says), "
-            f"or start a new spec with [overrides.train] bf16 = false.")
+            f"CPU ({cpu}) has none: here bf16 is emulated, several times slower per update than fp32. The "
+            f"spec's recipe is kept; run this spec on a CPU with amx_bf16 or avx512_bf16 (`python -m cgm_lite "
+            f"doctor` says), or start a new spec with [overrides.train] bf16 = false (or \"auto\").")
 
 
 def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root: str | Path = CACHE_ROOT,

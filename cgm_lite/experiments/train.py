@@ -15,16 +15,17 @@ what it needs at test time (state statistics, the predictor, the return target).
 """
 from __future__ import annotations
 
+import copy
 import io
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from cgm_lite.config import SCHEDULES, RunConfig, TrainConfig
-from cgm_lite.utils import atomic_write_bytes, check_arg, progress_bar
+from cgm_lite.utils import atomic_write_bytes, check_arg, choose_bf16, progress_bar
 
 CHECKPOINT_FORMAT = "cgm_lite-checkpoint-3"  # 3: every algorithm of the registry, learning curves
 
@@ -59,10 +60,12 @@ def make_optimizer(model: torch.nn.Module, cfg: TrainConfig):
 
 
 def update_step(model: torch.nn.Module, batch, opt, sched, cfg: TrainConfig) -> torch.Tensor:
-    """One update: ``model.loss(batch)`` (bf16 autocast if ``cfg.bf16``), backward, gradient-norm clip,
-    optimiser and schedule step, then ``model.after_update()`` if the model has one (Polyak targets).
+    """One update: ``model.loss(batch)`` (under bf16 autocast where ``cfg.bf16`` is True, or "auto" on a CPU
+    with bf16 units: :func:`cgm_lite.utils.choose_bf16`), backward, gradient-norm clip, optimiser and
+    schedule step, then ``model.after_update()`` if the model has one (Polyak targets).
     Returns the loss (detached)."""
-    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=cfg.bf16):
+    bf16 = cfg.bf16 if isinstance(cfg.bf16, bool) else choose_bf16(cfg.bf16)[0]
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         loss = model.loss(batch)
     opt.zero_grad(set_to_none=True)
     loss.backward()
@@ -75,11 +78,33 @@ def update_step(model: torch.nn.Module, batch, opt, sched, cfg: TrainConfig) -> 
     return loss.detach()
 
 
+def seconds_per_update(model: torch.nn.Module, batch, cfg: TrainConfig, updates: int = 8, warmup: int = 2) -> float:
+    """Wall seconds one update of ``model`` on ``batch`` takes on this machine in ``cfg``'s precision (the
+    median of ``updates`` timed updates after ``warmup``), measured on a copy: ``model`` and the RNGs are
+    left as they were. The pipeline's time-left display estimates its training stage from it."""
+    check_arg("updates", updates, integer=True, lo=1)
+    probe, rng = copy.deepcopy(model), torch.get_rng_state()
+    opt, sched = make_optimizer(probe, cfg)
+    probe.train()
+    times = []
+    try:
+        for i in range(warmup + updates):
+            t = time.perf_counter()
+            update_step(probe, batch, opt, sched, cfg)
+            if i >= warmup:
+                times.append(time.perf_counter() - t)
+    finally:
+        torch.set_rng_state(rng)
+    return float(np.median(times))
+
+
 def save_checkpoint(path: str | Path, model, opt, sched, sampler, step: int, cfg: TrainConfig, seed: int,
                     losses: list[float], extra: dict | None = None, curve: list | None = None,
-                    clock: dict | None = None) -> Path:
-    """Write a resumable checkpoint atomically (loadable with ``torch.load(weights_only=True)``)."""
+                    clock: dict | None = None, precision: dict | None = None) -> Path:
+    """Write a resumable checkpoint atomically (loadable with ``torch.load(weights_only=True)``).
+    ``precision``: the run's chosen precision, {"bf16": bool, "why": str} (:func:`run_precision`)."""
     state = {"format": CHECKPOINT_FORMAT, "step": int(step), "train_config": asdict(cfg), "seed": int(seed),
+             "precision": dict(precision or run_precision(cfg)),
              "model_class": type(model).__name__,
              "model_config": model.cfg.to_dict() if hasattr(model, "cfg") else {},
              "model": model.state_dict(), "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
@@ -107,6 +132,35 @@ def load_checkpoint(path: str | Path) -> dict:
                          f"{state.get('format') if isinstance(state, dict) else type(state).__name__!r}, "
                          f"expected {CHECKPOINT_FORMAT!r})")
     return state
+
+
+def run_precision(cfg: TrainConfig, state: dict | None = None) -> dict:
+    """The precision a run trains in, {"bf16": bool, "why": str}: the one its checkpoint ``state`` records (a
+    resumed run keeps what it started with, on any machine), else :func:`cgm_lite.utils.choose_bf16` of
+    ``cfg.bf16`` on this machine. A checkpoint written before the rule recorded it had a True / False
+    setting, which is what it trained in."""
+    if state is not None:
+        if isinstance(state.get("precision"), dict):
+            return {"bf16": bool(state["precision"]["bf16"]),
+                    "why": f"{state['precision']['why']}, kept from the checkpoint"}
+        saved = (state.get("train_config") or {}).get("bf16", False)
+        if isinstance(saved, bool):
+            return {"bf16": saved, "why": f"{'bf16 autocast' if saved else 'fp32'}, as the checkpoint trained"}
+    use, why = choose_bf16(cfg.bf16)
+    return {"bf16": use, "why": why}
+
+
+def peek_precision(cfg: TrainConfig, out_dir: str | Path | None) -> dict:
+    """:func:`run_precision` of the run that ``train(..., out_dir=out_dir)`` would start or resume: what a
+    command says on its first line, before any work."""
+    ckpt = Path(out_dir) / "checkpoint.pt" if out_dir is not None else None
+    state = None
+    if ckpt is not None and ckpt.exists():
+        try:
+            state = load_checkpoint(ckpt)
+        except ValueError:
+            state = None  # train() itself names what is wrong with it
+    return run_precision(cfg, state)
 
 
 def check_compatible(state: dict, model, what: str = "checkpoint") -> None:
@@ -155,6 +209,7 @@ class TrainResult:
     seconds: float                 # wall time of this call
     checkpoint: Path | None
     curve: list = field(default_factory=list)  # the evaluations along the run (see train's ``evaluate``)
+    precision: dict = field(default_factory=dict)  # {"bf16": bool, "why": str}: what the run trained in
 
 
 def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_dir: str | Path | None = None,
@@ -170,6 +225,8 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
     ``eval_every`` > 0), gives
     the learning curve: each point gets ``step``, ``seconds`` and ``cpu_seconds`` of training so far
     and is stored in the checkpoint, so a resumed run ends with the same curve.
+    ``cfg.bf16`` "auto" is decided once, when the run starts (:func:`run_precision`), and recorded in the
+    checkpoint: a resumed run trains in the precision it started with.
     """
     if not isinstance(cfg, TrainConfig):
         raise ValueError(f"cfg must be a TrainConfig, got {type(cfg).__name__}")
@@ -178,6 +235,7 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
     opt, sched = make_optimizer(model, cfg)
     step, losses, curve, clock = 0, [], [], {"seconds": 0.0, "cpu_seconds": 0.0}
     ckpt = Path(out_dir) / "checkpoint.pt" if out_dir is not None else None
+    state = None
     if ckpt is not None and ckpt.exists():
         if not resume:
             raise ValueError(f"{ckpt} exists: pass resume=True to continue it or choose another out_dir "
@@ -195,6 +253,8 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
         torch.set_rng_state(state["rng"]["torch"])
         step, losses = state["step"], list(state["losses"])
         curve, clock = list(state.get("curve", [])), dict(state.get("clock", clock))
+    precision = run_precision(cfg, state)
+    run_cfg = replace(cfg, bf16=precision["bf16"])  # what each update uses
     model.train()
     t0, c0, done_here = time.time(), time.process_time(), 0
     base = dict(clock)
@@ -209,7 +269,8 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
     def save():
         tick()
         if ckpt:
-            save_checkpoint(ckpt, model, opt, sched, sampler, step, cfg, seed, losses, extra, curve, clock)
+            save_checkpoint(ckpt, model, opt, sched, sampler, step, cfg, seed, losses, extra, curve, clock,
+                            precision)
 
     def point():
         model.eval()
@@ -228,7 +289,7 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
         if due and (not curve or curve[-1]["step"] != step):
             point()  # an interruption during this point's evaluation saved the step without it
         while step < cfg.steps and (stop_after is None or done_here < stop_after):
-            loss = update_step(model, sampler.sample(cfg.batch_size), opt, sched, cfg)
+            loss = update_step(model, sampler.sample(cfg.batch_size), opt, sched, run_cfg)
             step, done_here = step + 1, done_here + 1
             losses.append(float(loss.detach()))
             bar.update(1)
@@ -247,4 +308,4 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
     bar.close()
     save()
     model.eval()
-    return TrainResult(step, losses, time.time() - t0, ckpt, curve)
+    return TrainResult(step, losses, time.time() - t0, ckpt, curve, precision)
