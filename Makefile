@@ -17,7 +17,7 @@ lab: setup
 # The instructor's page (notebooks/dashboard.ipynb) served by Voila on 127.0.0.1; a port in use -> the next free
 # one (Voila says which in its "Voila is running at" line).
 dashboard: setup
-	$(VENV)/bin/voila notebooks/dashboard.ipynb --no-browser --Voila.ip=127.0.0.1 --port=8866 --show_tracebacks=True
+	$(VENV)/bin/voila notebooks/dashboard.ipynb --no-browser --Voila.ip=127.0.0.1 --port=8866 --show_tracebacks=False
 
 test: setup
 	$(PY) -m pytest tests notebooks --nbval --nbval-current-env --nbval-sanitize-with nbval_sanitize.cfg --nbval-cell-timeout=600 $(PYTEST_ARGS)

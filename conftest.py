@@ -16,7 +16,7 @@ def pytest_collectstart(collector):
 
 
 def pytest_collection_modifyitems(config, items):
-    # cells marked "# OUTPUT_DEPENDS_ON_CPU" are compared only on the kind of CPU that made their outputs
+    # cells tagged "output-depends-on-cpu" are compared only on the kind of CPU that made their outputs
     relax(items, HERE)
 
 
@@ -24,10 +24,10 @@ def pytest_report_header(config):
     compared, relaxed = 0, 0
     for path in Path(__file__).parent.glob("notebooks/*.ipynb"):
         nb = json.loads(path.read_text())
-        n = sum(marked("".join(c["source"])) for c in nb["cells"] if c["cell_type"] == "code")
+        n = sum(marked(c) for c in nb["cells"] if c["cell_type"] == "code")
         if made_on(nb.get("metadata", {})) == HERE:
             compared += n
         else:
             relaxed += n
-    return (f"nbval: this machine is {HERE!r}; of the cells marked '# OUTPUT_DEPENDS_ON_CPU', {compared} are "
+    return (f"nbval: this machine is {HERE!r}; of the cells tagged 'output-depends-on-cpu', {compared} are "
             f"compared (outputs made on this kind), {relaxed} run without comparing (made on another kind)")

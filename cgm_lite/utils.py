@@ -51,6 +51,13 @@ def check_arg(name: str, value, *, integer: bool = False, lo=None, hi=None, lo_o
     return value
 
 
+def error_line(e: BaseException, last: bool = False, limit: int = 300) -> str:
+    """One line that says what an exception was: its message's first (or ``last``) non-empty line, or its
+    type's name when the message is empty (an empty file read as a checkpoint raises with no message)."""
+    lines = [ln for ln in str(e).strip().splitlines() if ln.strip()]
+    return (lines[-1] if last else lines[0])[:limit] if lines else type(e).__name__
+
+
 def set_seed(seed: int) -> None:
     """Seed Python, numpy and torch so the same seed gives the same numbers."""
     import torch  # here, not at the top: cgm_lite.config imports this module and stays torch-free

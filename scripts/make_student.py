@@ -1,76 +1,75 @@
-"""The student edition of the notebooks: each solution removed, outputs cleared.
+"""The student edition of the notebooks, made by nbgrader's own ``generate_assignment``.
 
-    python scripts/make_student.py            # notebooks/*.ipynb -> build/student/*.ipynb  (make student)
+    python scripts/make_student.py                     # notebooks/*.ipynb -> build/student/*.ipynb  (make student)
+    python scripts/make_student.py --only 04_convformer --out /tmp/s
 
-A solution is the lines between nbgrader's markers ``### BEGIN SOLUTION`` and ``### END SOLUTION`` in a
-code cell; they are replaced, at the markers' indentation, by nbgrader's own default stub::
-
-    # YOUR CODE HERE
-    raise NotImplementedError()
-
-so an instructor who uses nbgrader can take notebooks/ as its source as they are (its
-``generate_assignment`` makes the same student cells); this small script is ours, to avoid nbgrader's
-database and course layout for a workbook without grading. Every checker reports the stub as "not written
-yet" (cgm_lite/exercises/answers.py). The committed notebooks stay the instructor edition.
+The committed notebooks are the instructor edition, nbgrader's *source*: each exercise is a solution cell
+(nbgrader metadata ``solution: true``, the solution between ``### BEGIN SOLUTION`` and ``### END SOLUTION``)
+followed by an autograded test cell that calls the checker (``grade: true``, one point). nbgrader replaces
+every solution by its stub (``# YOUR CODE HERE`` / ``raise NotImplementedError()``), clears the outputs and
+locks the test cells. This script runs it in a temporary course folder (its ``source/workbook/``, its
+gradebook database) and copies the released notebooks to ``--out``; an instructor with a course of their
+own can take ``notebooks/`` as an assignment's source as it is.
 """
 from __future__ import annotations
 
 import argparse
-import json
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-BEGIN, END = "### BEGIN SOLUTION", "### END SOLUTION"
-STUB = ["# YOUR CODE HERE", "raise NotImplementedError()"]
+ASSIGNMENT = "workbook"
 
 
-def strip_solutions(source: str, where: str = "cell") -> tuple[str, int]:
-    """``source`` with every marked solution replaced by the stub; returns (text, solutions removed)."""
-    out, inside, removed = [], None, 0
-    for line in source.split("\n"):
-        mark = line.strip()
-        if mark == BEGIN:
-            if inside is not None:
-                raise ValueError(f"{where}: {BEGIN} inside another solution")
-            inside = line[:len(line) - len(line.lstrip())]
-            out += [inside + s for s in STUB]
-        elif mark == END:
-            if inside is None:
-                raise ValueError(f"{where}: {END} without {BEGIN}")
-            inside, removed = None, removed + 1
-        elif inside is None:
-            out.append(line)
-    if inside is not None:
-        raise ValueError(f"{where}: {BEGIN} without {END}")
-    return "\n".join(out), removed
+def nbgrader(course: Path, *args: str) -> subprocess.CompletedProcess:
+    """Run ``nbgrader ARGS`` for the course in ``course`` (nbgrader calls alembic, from this environment)."""
+    env = dict(os.environ, PATH=str(Path(sys.executable).parent) + os.pathsep + os.environ.get("PATH", ""))
+    p = subprocess.run([sys.executable, "-m", "nbgrader", *args, f"--CourseDirectory.root={course}"],
+                       cwd=course, env=env, capture_output=True, text=True)
+    if p.returncode != 0:
+        tail = "\n".join((p.stdout + p.stderr).strip().splitlines()[-15:])
+        raise RuntimeError(f"nbgrader {' '.join(args)} failed (exit {p.returncode}):\n{tail}")
+    return p
 
 
-def student_notebook(nb: dict, name: str = "notebook") -> tuple[dict, int]:
-    nb = json.loads(json.dumps(nb))
-    total = 0
-    for i, cell in enumerate(nb["cells"]):
-        if cell["cell_type"] == "code":
-            text, n = strip_solutions("".join(cell["source"]), f"{name} cell {i}")
-            lines = text.split("\n")
-            cell["source"] = [ln + "\n" for ln in lines[:-1]] + [lines[-1]]
-            cell["outputs"], cell["execution_count"] = [], None
-            total += n
-    return nb, total
+def generate(notebooks: list[Path], out: Path) -> list[Path]:
+    """The student edition of ``notebooks`` in ``out`` (one file each, written whole: a copy then a rename)."""
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="cgm-course-") as tmp:
+        course = Path(tmp)
+        source = course / "source" / ASSIGNMENT
+        source.mkdir(parents=True)
+        for nb in notebooks:
+            shutil.copy2(nb, source / nb.name)
+        nbgrader(course, "generate_assignment", ASSIGNMENT, "--force")
+        written = []
+        for nb in notebooks:
+            part = out / (nb.name + ".part")
+            shutil.copyfile(course / "release" / ASSIGNMENT / nb.name, part)
+            part.replace(out / nb.name)
+            written.append(out / nb.name)
+    return written
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--src", type=Path, default=ROOT / "notebooks")
     ap.add_argument("--out", type=Path, default=ROOT / "build" / "student")
+    ap.add_argument("--only", nargs="*", default=None, help="notebook names without .ipynb (default: all)")
     args = ap.parse_args(argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    for path in sorted(args.src.glob("[0-9]*.ipynb")):
-        nb, n = student_notebook(json.loads(path.read_text()), path.name)
-        tmp = args.out / (path.name + ".tmp")
-        tmp.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n")
-        tmp.replace(args.out / path.name)
-        print(f"{path.name}: {n} solution(s) removed -> {args.out / path.name}")
+    notebooks = sorted(args.src.glob("[0-9]*.ipynb"))
+    if args.only:
+        unknown = sorted(set(args.only) - {p.stem for p in notebooks})
+        if unknown:
+            raise SystemExit(f"error: no notebook {', '.join(unknown)} in {args.src}; there are "
+                             f"{', '.join(p.stem for p in notebooks)}")
+        notebooks = [p for p in notebooks if p.stem in args.only]
+    for path in generate(notebooks, args.out):
+        print(f"student edition: {path}")
     return 0
 
 

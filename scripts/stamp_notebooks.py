@@ -2,7 +2,7 @@
 
     python scripts/stamp_notebooks.py notebooks/01_offline_data.ipynb [...]     (make notebooks runs it)
 
-nbval compares a cell marked ``# OUTPUT_DEPENDS_ON_CPU`` only on that kind (tests/nbval_cpu.py): its numbers
+nbval compares a cell tagged ``output-depends-on-cpu`` only on that kind (tests/nbval_cpu.py): its numbers
 come from float32 training or simulation, whose last bits differ between kinds of processor.
 """
 from __future__ import annotations

@@ -2,8 +2,8 @@
 
 Float32 training, fitting and simulation take other SIMD code paths on another kind of processor, and the
 last-bit differences grow (a value fit, a MuJoCo rollout): the same cell prints, say, "AE mean +0.537" on one
-kind and "+0.542" on another. Such a cell starts with the marker line ``# OUTPUT_DEPENDS_ON_CPU``; its
-committed output is compared only on the kind of machine that made it (the notebook's metadata
+kind and "+0.542" on another. Such a cell carries the tag ``output-depends-on-cpu`` (cell metadata, as
+nbval's own ``nbval-ignore-output``: nothing a student reads); its committed output is compared only on the kind of machine that made it (the notebook's metadata
 ``cgm_lite.outputs_made_on``, written by ``scripts/stamp_notebooks.py`` after ``make notebooks``, as
 ``cgm_lite.utils.machine_kind`` words it). Elsewhere the cell still runs, and its asserts still check it.
 
@@ -13,12 +13,13 @@ from __future__ import annotations
 
 from cgm_lite.utils import NOTEBOOK_STAMP as STAMP  # the notebook metadata key: {"outputs_made_on": machine kind}
 
-MARKER = "# OUTPUT_DEPENDS_ON_CPU"
+MARKER = "output-depends-on-cpu"  # the cell tag
 
 
-def marked(source: str) -> bool:
-    """Whether a cell's source has the marker line (a comment line that starts with it)."""
-    return any(line.strip().startswith(MARKER) for line in source.splitlines())
+def marked(cell) -> bool:
+    """Whether a cell (a notebook's cell: a dict or an nbformat node) carries the tag."""
+    metadata = cell.get("metadata", {}) if isinstance(cell, dict) else getattr(cell, "metadata", {})
+    return MARKER in (metadata.get("tags") or [])
 
 
 def made_on(metadata: dict) -> str | None:
@@ -33,7 +34,7 @@ def relax(items, here: str) -> list[str]:
     relaxed = []
     for item in items:
         cell, nb = getattr(item, "cell", None), getattr(getattr(item, "parent", None), "nb", None)
-        if cell is None or nb is None or not marked(cell.source):
+        if cell is None or nb is None or not marked(cell):
             continue
         if made_on(nb.metadata) != here:
             item.options["check"] = False

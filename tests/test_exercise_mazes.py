@@ -35,15 +35,15 @@ def test_reference_by_hand():
 def test_checker_accepts_the_answer_and_names_the_mistakes(capsys):
     ds = two_episodes()
     ds.rewards[:] = [0, 1, 0, 0, 0, 0]  # episode 1 rewarded at its step 2: in (1, 1) RTG > 0 at steps 1, 2 -> 2/5
-    check_rtg_share(lambda d, m, c: 2 / 5, ds, Maze, (1, 1))
+    check_rtg_share.strict(lambda d, m, c: 2 / 5, ds, Maze, (1, 1))
     assert "40.0 %" in capsys.readouterr().out
     with pytest.raises(AssertionError, match="counts transitions rewarded now"):
-        check_rtg_share(lambda d, m, c: 1 / 5, ds, Maze, (1, 1))
+        check_rtg_share.strict(lambda d, m, c: 1 / 5, ds, Maze, (1, 1))
     ds2 = two_episodes()
     ds2.rewards[2] = 0.0  # only episode 2 is rewarded (outside the cell): across episodes every step sees it
     with pytest.raises(AssertionError, match="runs past the end of each episode"):
-        check_rtg_share(lambda d, m, c: 1.0, ds2, Maze, (1, 1))
+        check_rtg_share.strict(lambda d, m, c: 1.0, ds2, Maze, (1, 1))
     with pytest.raises(AssertionError, match="rtg_share is not written yet"):
         def rtg_share(d, m, c):
             raise NotImplementedError()
-        check_rtg_share(rtg_share, ds, Maze, (1, 1))
+        check_rtg_share.strict(rtg_share, ds, Maze, (1, 1))

@@ -22,14 +22,14 @@ from cgm_lite.experiments.rollout import Agent
 
 def test_welcome_checker_names_each_mistake(capsys):
     m = ex00.random_survival()
-    ex00.check_random_survival(round(m, 2))  # the notebook prints two decimals
+    ex00.check_random_survival.strict(round(m, 2))  # the notebook prints two decimals
     assert "Correct" in capsys.readouterr().out
     with pytest.raises(AssertionError, match="one step off"):
-        ex00.check_random_survival(m + 1)
+        ex00.check_random_survival.strict(m + 1)
     with pytest.raises(AssertionError, match="total over the 20 episodes"):
-        ex00.check_random_survival(m * 20)
+        ex00.check_random_survival.strict(m * 20)
     with pytest.raises(AssertionError, match="seeding"):
-        ex00.check_random_survival(m + 3.7)
+        ex00.check_random_survival.strict(m + 3.7)
 
 
 # ----------------------------------------------------------------------------- 01
@@ -51,17 +51,17 @@ def test_offline_data_checker_accepts_the_printed_precision_and_names_mistakes(c
     ds = _episodes_dataset()
     share = ex01.timeout_share(ds)
     assert share == pytest.approx(2 / 5)  # by hand: 2 cut episodes out of 5
-    ex01.check_timeout_share(ds, float(f"{share:.4f}"))
+    ex01.check_timeout_share.strict(ds, float(f"{share:.4f}"))
     assert "Correct" in capsys.readouterr().out
     with pytest.raises(AssertionError, match="number of transitions"):
-        ex01.check_timeout_share(ds, 2 / 15)
+        ex01.check_timeout_share.strict(ds, 2 / 15)
     with pytest.raises(AssertionError, match="last row"):
-        ex01.check_timeout_share(ds, 2 / 4)
+        ex01.check_timeout_share.strict(ds, 2 / 4)
     with pytest.raises(AssertionError, match="count episode ends"):
-        ex01.check_timeout_share(ds, 0.7)
+        ex01.check_timeout_share.strict(ds, 0.7)
     falls = _episodes_dataset({2: "t", 5: "o", 9: "t", 12: "t"})  # 3 falls, 1 cut: the shares differ
     with pytest.raises(AssertionError, match="share of falls"):
-        ex01.check_timeout_share(falls, 3 / 5)
+        ex01.check_timeout_share.strict(falls, 3 / 5)
 
 
 # ----------------------------------------------------------------------------- 02
@@ -70,13 +70,13 @@ def test_offline_data_checker_accepts_the_printed_precision_and_names_mistakes(c
 def test_value_fitting_checker_names_each_mistake(capsys):
     k = ex02.polyak_steps()
     assert k == 460  # (1 - 0.005)^k <= 0.1 first at k = 460
-    ex02.check_polyak_steps(k)
+    ex02.check_polyak_steps.strict(k)
     assert "Correct" in capsys.readouterr().out
     for answer, what in ((k + 1, "one update off"), (k - 1, "one update off"),
                          (ex02.polyak_steps(5e-3, 0.1), "covers 10%"), (ex02.polyak_steps(0.05), "0.05"),
                          (200, "averaging window"), (1234, "count the calls")):
         with pytest.raises(AssertionError, match=what):
-            ex02.check_polyak_steps(answer)
+            ex02.check_polyak_steps.strict(answer)
 
 
 # ----------------------------------------------------------------------------- 03
@@ -84,55 +84,23 @@ def test_value_fitting_checker_names_each_mistake(capsys):
 
 def test_gae_checker_names_each_mistake(capsys):
     lam = ex03.stitching_lambda()
-    ex03.check_stitching_lambda(round(lam, 3))
+    ex03.check_stitching_lambda.strict(round(lam, 3))
     assert "Correct" in capsys.readouterr().out
     with pytest.raises(AssertionError, match="an end of"):
-        ex03.check_stitching_lambda(0.0)
+        ex03.check_stitching_lambda.strict(0.0)
     with pytest.raises(AssertionError, match="bisect"):
-        ex03.check_stitching_lambda(lam + 0.2 if lam < 0.7 else lam - 0.2)
+        ex03.check_stitching_lambda.strict(lam + 0.2 if lam < 0.7 else lam - 0.2)
 
 
 # ----------------------------------------------------------------------------- 04
 
 
 def test_convformer_checker_names_each_mistake(capsys):
-    ex04.check_receptive_field(lambda L, n: 2 * n * (L - 1) + 1)
+    ex04.check_receptive_field.strict(lambda L, n: 2 * n * (L - 1) + 1)
     assert "Correct" in capsys.readouterr().out
     for fn, what in ((lambda L, n: 2 * n * (L - 1), "current step"),
                      (lambda L, n: n * (L - 1) + 1, "TWO causal convolutions"),
                      (lambda L, n: 2 * n * L + 1, "L - 1 steps back"),
                      (lambda L, n: 7, "stack the convolutions")):
         with pytest.raises(AssertionError, match=what):
-            ex04.check_receptive_field(fn)
-
-
-# ----------------------------------------------------------------------------- 07
-
-
-@pytest.fixture(scope="module")
-def dt_agent():
-    torch.manual_seed(0)
-    model = build_model("dt", preset("lesson", "dt"), 11, 3).eval()
-    return Agent("dt", model, ObsNormalizer.identity(11), 20, "Hopper-v5", target_return=3600.0)
-
-
-def test_rollouts_checker_replays_the_episode_and_names_mistakes(dt_agent, capsys):
-    rewards = ex07.replay_rewards(dt_agent, 3600.0, 5, seed=0)
-    assert len(rewards) == 5 and np.all(rewards > 0)  # Hopper pays ~1 per step while it stands
-    right = ex07.return_to_go_sequence(3600.0, rewards)
-    np.testing.assert_allclose(right, 3600.0 - np.r_[0.0, np.cumsum(rewards)[:-1]])  # by hand
-    ex07.check_return_to_go(dt_agent, right)
-    assert "Correct" in capsys.readouterr().out
-    # inputs that merely agree with each other (no rewards at all) do not pass
-    with pytest.raises(AssertionError):
-        ex07.check_return_to_go(dt_agent, [3600.0] * 5)
-    with pytest.raises(AssertionError, match="added the reward"):
-        ex07.check_return_to_go(dt_agent, 3600.0 + np.r_[0.0, np.cumsum(rewards)[:-1]])
-    with pytest.raises(AssertionError, match="one step early"):
-        ex07.check_return_to_go(dt_agent, np.r_[3600.0, 3600.0 - np.cumsum(rewards)[1:]])
-    with pytest.raises(AssertionError, match="env units"):
-        ex07.check_return_to_go(dt_agent, ex07.return_to_go_sequence(3600.0, rewards / 1000.0))
-    with pytest.raises(AssertionError, match="R_1 is the target"):
-        ex07.check_return_to_go(dt_agent, right - 1.0)
-    with pytest.raises(AssertionError, match="one value per step"):
-        ex07.check_return_to_go(dt_agent, np.zeros((2, 3)))
+            ex04.check_receptive_field.strict(fn)

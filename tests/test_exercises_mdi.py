@@ -21,13 +21,13 @@ def test_measured_dual_dependencies_match_the_rule():
 
 
 def test_checkers_accept_right_and_reject_wrong_answers(capsys):
-    check_receptive_field(lambda L, n: 2 * n * (L - 1) + 1)
-    check_dual_rule(lambda n: tuple(t.numpy() for t in dual_attention_rule(n)))
-    check_action_loss(action_loss)
+    check_receptive_field.strict(lambda L, n: 2 * n * (L - 1) + 1)
+    check_dual_rule.strict(lambda n: tuple(t.numpy() for t in dual_attention_rule(n)))
+    check_action_loss.strict(action_loss)
     assert capsys.readouterr().out.count("Correct") == 3
     with pytest.raises(AssertionError, match="TWO"):
-        check_receptive_field(lambda L, n: n * (L - 1) + 1)
+        check_receptive_field.strict(lambda L, n: n * (L - 1) + 1)
     with pytest.raises(AssertionError, match="see key"):
-        check_dual_rule(lambda n: tuple(t.numpy() for t in dual_attention_rule(n))[::-1])
-    with pytest.raises(AssertionError, match="real tokens"):
-        check_action_loss(lambda p, t, m: ((p - t) ** 2).mean())
+        check_dual_rule.strict(lambda n: tuple(t.numpy() for t in dual_attention_rule(n))[::-1])
+    with pytest.raises(AssertionError, match="leave them out of the mean"):
+        check_action_loss.strict(lambda p, t, m: ((p - t) ** 2).mean())

@@ -348,6 +348,6 @@ def test_stitching_lambda_checker():
     up = [toy.label(t) for t in range(len(toy.state))].index("S -> Y1")
     below, above = E.toy_advantages(toy, lam - 1e-4), E.toy_advantages(toy, lam + 1e-4)
     assert below[right] > below[up] and above[right] < above[up]
-    E.check_stitching_lambda(lam + 5e-4)
+    E.check_stitching_lambda.strict(lam + 5e-4)
     with pytest.raises(AssertionError, match="not quite"):
-        E.check_stitching_lambda(lam + 0.01)
+        E.check_stitching_lambda.strict(lam + 0.01)

@@ -9,25 +9,26 @@ from tests import scripts
 from tests.nbval_cpu import MARKER, STAMP, made_on, marked, relax
 
 
-def cell_item(source, made, name):
-    """What relax reads of an nbval cell: its source, its notebook's metadata, its options."""
+def cell_item(tags, made, name):
+    """What relax reads of an nbval cell: its metadata's tags, its notebook's metadata, its options."""
     nb = SimpleNamespace(metadata={} if made is None else {STAMP: {"outputs_made_on": made}})
-    return SimpleNamespace(cell=SimpleNamespace(source=source), parent=SimpleNamespace(nb=nb),
-                           options={"check": True}, nodeid=name)
+    return SimpleNamespace(cell=SimpleNamespace(source="print(1)", metadata={"tags": tags}),
+                           parent=SimpleNamespace(nb=nb), options={"check": True}, nodeid=name)
 
 
 def test_only_marked_cells_of_notebooks_made_elsewhere_are_relaxed():
-    items = [cell_item(f"{MARKER}: float32 fit\nprint(1)", "CPU A", "marked, made here"),
-             cell_item(f"x = 1\n  {MARKER}\nprint(x)", "CPU B", "marked, made elsewhere"),
-             cell_item(f"{MARKER}\nprint(2)", None, "marked, not recorded"),
-             cell_item("print(3)  # OUTPUT_DEPENDS_ON_CPU is only a comment here", "CPU B", "unmarked"),
+    items = [cell_item([MARKER], "CPU A", "marked, made here"),
+             cell_item(["nbval-ignore-output", MARKER], "CPU B", "marked, made elsewhere"),
+             cell_item([MARKER], None, "marked, not recorded"),
+             cell_item(["other-tag"], "CPU B", "unmarked"),
              SimpleNamespace(nodeid="a unit test", options={"check": True})]
     assert relax(items, "CPU A") == ["marked, made elsewhere", "marked, not recorded"]
     assert [i.options["check"] for i in items] == [True, False, False, True, True]
 
 
 def test_marker_and_stamp_are_read_as_written():
-    assert marked(f"{MARKER}: why\nprint(1)") and not marked("print(1)")
+    assert marked({"metadata": {"tags": [MARKER]}}) and not marked({"metadata": {}})
+    assert not marked({"metadata": {"tags": ["output-depends"]}})
     assert made_on({STAMP: {"outputs_made_on": "CPU A"}}) == "CPU A" and made_on({}) is None
 
 
@@ -60,5 +61,5 @@ def test_every_committed_notebook_with_marked_cells_says_where_its_outputs_were_
     from pathlib import Path
     for path in sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb")):
         nb = json.loads(path.read_text())
-        if any(marked("".join(c["source"])) for c in nb["cells"] if c["cell_type"] == "code"):
+        if any(marked(c) for c in nb["cells"] if c["cell_type"] == "code"):
             assert made_on(nb["metadata"]), f"{path.name} has cells marked {MARKER} but no {STAMP}.outputs_made_on"

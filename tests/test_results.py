@@ -187,33 +187,33 @@ def test_the_env_average_checker_passes_a_right_answer_and_names_mistakes(store,
     spec, root = store
     write(root / "s", "hopper-medium-replay", "dt", 0, [9.0, 10.0])  # hopper dt: (50 + 10) / 2 = 30
     write(root / "s", "hopper-medium-replay", "dt", 1, [80.0, 70.0])  # now (50 + 40) / 2 = 45; pooled 43.3
-    check_env_average(reference_env_average, spec, "dt", root)
+    check_env_average.strict(reference_env_average, spec, "dt", root)
     assert "Correct for every env of 's': hopper 45.0, walker2d 8.0" in capsys.readouterr().out
 
     def pooled(folder, env, column):
         xs = [json.loads(p.read_text())["score"]["normalized_mean"] for p in folder.glob(f"{env}-*__{column}__*")]
         return float(np.mean(xs)) if env == "hopper" else reference_env_average(folder, env, column)
     with pytest.raises(AssertionError, match=r"hopper / dt: you gave 43.333.*pools every seed"):
-        check_env_average(pooled, spec, "dt", root)
+        check_env_average.strict(pooled, spec, "dt", root)
 
     def best_point(folder, env, column):
         return 47.5 if env == "hopper" else 8.0  # best points: (50 + (10 + 80) / 2) / 2 = 47.5
     with pytest.raises(AssertionError, match=r"best point of each curve"):
-        check_env_average(best_point, spec, "dt", root)
+        check_env_average.strict(best_point, spec, "dt", root)
 
     def always(folder, env, column):
         return 8.0
     with pytest.raises(AssertionError, match=r"hopper / dt: you gave 8.000, not the store's average"):
-        check_env_average(always, spec, "dt", root)
+        check_env_average.strict(always, spec, "dt", root)
 
     # cgm has no walker2d-medium trial: None expected there
     with pytest.raises(AssertionError, match=r"walker2d: 0 of its 1 datasets have a finished cgm trial.*return None"):
-        check_env_average(lambda f, e, c: reference_env_average(f, e, c) if e == "hopper" else 3.0, spec, "cgm", root)
+        check_env_average.strict(lambda f, e, c: reference_env_average(f, e, c) if e == "hopper" else 3.0, spec, "cgm", root)
 
     def stub(folder, env, column):
         raise NotImplementedError()
     with pytest.raises(AssertionError, match="env_average is not written yet"):
-        check_env_average(stub, spec, "dt", root)
+        check_env_average.strict(stub, spec, "dt", root)
 
 
 def test_success_markdown_by_hand(tmp_path):

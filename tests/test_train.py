@@ -492,3 +492,59 @@ def test_seconds_per_update_times_a_copy_and_leaves_model_and_rngs_alone():
     assert 0 < sec < 5
     assert all(torch.equal(a, b) for a, b in zip(before.values(), m.state_dict().values()))
     assert torch.equal(rng, torch.get_rng_state())
+
+
+# ---- interrupts: a signal mid-update is held until the update is whole; a resume is exact
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_in_the_middle_of_an_update_leaves_an_exactly_resumable_checkpoint(tmp_path, sig):
+    """The signal arrives inside model.loss of update 6, after the batch was drawn (the sampler's RNG has
+    moved) and before the optimiser step. The run stops after that update, with a checkpoint from which the
+    rerun ends bit-identical to an uninterrupted run; SIGTERM (a kill) saves as Ctrl-C does."""
+    import signal as S
+    before = {k: S.getsignal(k) for k in (S.SIGINT, S.SIGTERM)}
+    m_ref, s_ref = setup()
+    full = train(m_ref, s_ref, CFG, out_dir=tmp_path / "ref", progress=False)
+    m1, s1 = setup()
+    calls = {"n": 0}
+    loss = m1.loss
+
+    def loss_with_a_signal(batch):
+        calls["n"] += 1
+        if calls["n"] == 6:
+            S.raise_signal(getattr(S, sig))
+        return loss(batch)
+    m1.loss = loss_with_a_signal
+    with pytest.raises(KeyboardInterrupt):
+        train(m1, s1, CFG, out_dir=tmp_path / "cut", progress=False)
+    state = load_checkpoint(tmp_path / "cut" / "checkpoint.pt")
+    assert state["step"] == 6  # the update under way finished, then the run stopped
+    m2, s2 = setup()
+    rest = train(m2, s2, CFG, out_dir=tmp_path / "cut", progress=False)
+    assert rest.losses == full.losses and state_dicts_equal(m2, m_ref)
+    assert {k: S.getsignal(k) for k in (S.SIGINT, S.SIGTERM)} == before  # the handlers are restored
+
+
+def test_held_signals_interrupt_at_once_on_a_second_signal():
+    import signal as S
+
+    from cgm_lite.experiments.train import HeldSignals
+    with HeldSignals() as held:
+        S.raise_signal(S.SIGINT)          # noted, not raised
+        assert held.pending == S.SIGINT
+        with pytest.raises(KeyboardInterrupt):
+            S.raise_signal(S.SIGINT)      # a second one: at once
+    with pytest.raises(KeyboardInterrupt):
+        held.check()
+
+
+def test_an_empty_or_truncated_checkpoint_is_named_not_a_crash_of_the_error_path(tmp_path):
+    (tmp_path / "empty.pt").write_bytes(b"")
+    with pytest.raises(ValueError, match=r"empty.pt is not a readable cgm_lite checkpoint \(\w+"):
+        load_checkpoint(tmp_path / "empty.pt")
+    m, s = setup()
+    train(m, s, CFG, out_dir=tmp_path / "run", progress=False)
+    data = (tmp_path / "run" / "checkpoint.pt").read_bytes()
+    (tmp_path / "cut.pt").write_bytes(data[: len(data) // 2])
+    with pytest.raises(ValueError, match="cut.pt is not a readable cgm_lite checkpoint"):
+        load_checkpoint(tmp_path / "cut.pt")

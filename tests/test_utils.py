@@ -267,3 +267,10 @@ def test_a_stage_timed_on_this_machine_is_not_rescaled_by_the_others_speed():
                              file=io.StringIO(), tty=False)
     q.actual = {"gen": 80.0}
     assert q.seconds_left() == pytest.approx(2.0 * 150.0)
+
+
+def test_error_line_says_what_an_exception_was_even_without_a_message():
+    assert utils.error_line(ValueError("first\nsecond\n")) == "first"
+    assert utils.error_line(ValueError("first\n\nsecond\n"), last=True) == "second"
+    assert utils.error_line(EOFError()) == "EOFError" and utils.error_line(RuntimeError("  \n ")) == "RuntimeError"
+    assert utils.error_line(ValueError("x" * 500), limit=10) == "x" * 10

@@ -257,9 +257,9 @@ def test_polyak_steps_checker():
         V.polyak_update(target, online, 5e-3)
         k += 1
     assert k == X.polyak_steps(5e-3, 0.9) == 460
-    X.check_polyak_steps(460)
+    X.check_polyak_steps.strict(460)
     with pytest.raises(AssertionError, match="not quite"):
-        X.check_polyak_steps(200)
+        X.check_polyak_steps.strict(200)
 
 
 def test_fit_value_progress_bar_runs(capsys):

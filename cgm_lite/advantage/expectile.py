@@ -153,6 +153,17 @@ class StateMLP(nn.Module):
 # ----------------------------------------------------------------------------- the one fitting loop
 
 
+def expectile_step(model: nn.Module, opt: torch.optim.Optimizer, inputs: torch.Tensor, targets: torch.Tensor,
+                   sigma: float) -> torch.Tensor:
+    """One gradient step of expectile regression: the batch mean of L_sigma(y - model(x)) (Eq. 4 / Eq. 7),
+    backward, ``opt.step()``. ``targets`` y carry no gradient. Returns the loss (detached)."""
+    loss = expectile_loss(targets - model(inputs), sigma).mean()
+    opt.zero_grad(set_to_none=True)
+    loss.backward()
+    opt.step()
+    return loss.detach()
+
+
 def fit_expectile(model: nn.Module, inputs: torch.Tensor, targets: Callable[[torch.Tensor], torch.Tensor],
                   sigma: float, cfg, seed: int = 0, after_step: Callable[[], None] | None = None,
                   desc: str = "fit", progress: bool = True) -> np.ndarray:
@@ -172,10 +183,7 @@ def fit_expectile(model: nn.Module, inputs: torch.Tensor, targets: Callable[[tor
         idx = torch.from_numpy(rng.integers(0, len(inputs), cfg.batch_size))
         with torch.no_grad():
             y = targets(idx)
-        loss = expectile_loss(y - model(inputs[idx]), sigma).mean()
-        opt.zero_grad(set_to_none=True)
-        loss.backward()
-        opt.step()
+        loss = expectile_step(model, opt, inputs[idx], y, sigma)
         if after_step is not None:
             after_step()
         losses[step] = loss.item()

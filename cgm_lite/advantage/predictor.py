@@ -14,7 +14,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from cgm_lite.advantage.expectile import StateMLP, check_sigma, fit_expectile, grouped_expectile
+from cgm_lite.advantage.expectile import StateMLP, check_sigma, expectile_loss, fit_expectile, grouped_expectile
 from cgm_lite.advantage.gae import AEDataset
 from cgm_lite.config import PredictorConfig
 from cgm_lite.data.normalizer import ObsNormalizer
@@ -23,6 +23,12 @@ from cgm_lite.data.normalizer import ObsNormalizer
 class Predictor(StateMLP):
     """c(s) of Eq. 7: a 3-layer MLP on z-scored observations (the same statistics as V and the policy)."""
     kind = "predictor"
+
+
+def predictor_loss(predictions: torch.Tensor, labels: torch.Tensor, sigma2: float) -> torch.Tensor:
+    """Eq. 7 on a batch: the mean of L_sigma2(AE_t - c(s_t)) (the residual is label minus prediction, so
+    sigma2 -> 1 pushes c up towards the largest labels). What :func:`fit_predictor` minimises."""
+    return expectile_loss(labels - predictions, check_sigma(sigma2, "sigma2")).mean()
 
 
 class PredictorFit(NamedTuple):

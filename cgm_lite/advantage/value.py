@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from cgm_lite.advantage.expectile import StateMLP, check_sigma, fit_expectile, grouped_expectile
+from cgm_lite.advantage.expectile import StateMLP, check_sigma, expectile_step, fit_expectile, grouped_expectile
 from cgm_lite.config import ValueConfig
 from cgm_lite.data.dataset import OfflineDataset
 from cgm_lite.data.normalizer import ObsNormalizer
@@ -57,6 +57,21 @@ def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
 def value_targets(rewards, next_values, terminals, gamma: float):
     """The regression target of Eq. 4: y = r + gamma (1 - terminal) V_target(s') (timeouts bootstrap)."""
     return rewards + gamma * (~terminals).to(next_values.dtype) * next_values
+
+
+def value_update(model: nn.Module, target: nn.Module, opt: torch.optim.Optimizer, observations: torch.Tensor,
+                 rewards: torch.Tensor, next_observations: torch.Tensor, terminals: torch.Tensor, gamma: float,
+                 sigma: float, tau: float) -> torch.Tensor:
+    """One update of V on a batch of transitions, as :func:`fit_value` makes them: the targets
+    y = r + gamma (1 - terminal) V_target(s') without gradient (Eq. 4, :func:`value_targets`), one step of
+    the mean expectile loss L_sigma(y - V(s)) (:func:`~cgm_lite.advantage.expectile.expectile_step`), then
+    the Polyak step of the target (Eq. 5). ``rewards`` are already scaled; ``terminals`` is bool.
+    Returns the batch loss (detached)."""
+    with torch.no_grad():
+        y = value_targets(rewards, target(next_observations), terminals, gamma)
+    loss = expectile_step(model, opt, observations, y, sigma)
+    polyak_update(target, model, tau)
+    return loss
 
 
 class ValueFit(NamedTuple):

@@ -16,7 +16,7 @@ import numpy as np
 from cgm_lite.data.regenerated import parse_name
 from cgm_lite.experiments.grid import RESULTS_ROOT, GridSpec, Trial
 from cgm_lite.experiments.results import env_averages, load_results
-from cgm_lite.exercises.answers import call
+from cgm_lite.exercises.answers import call, checker
 
 
 def _mistakes(spec: GridSpec, results_root, env: str, column: str) -> dict[str, float]:
@@ -33,6 +33,7 @@ def _mistakes(spec: GridSpec, results_root, env: str, column: str) -> dict[str, 
     return {"pooled": float(np.mean(pooled)), "best": float(np.mean(best))}
 
 
+@checker
 def check_env_average(answer, spec: GridSpec, column: str, results_root: str | Path = RESULTS_ROOT) -> None:
     """``answer(folder, env, column)``: your per-env average (or None) for every env of ``spec``."""
     folder = Path(results_root) / spec.name

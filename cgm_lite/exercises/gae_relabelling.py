@@ -1,4 +1,5 @@
-"""Notebook 03 (GAE relabelling): the crossing-trajectories toy dataset, and the exercise checker.
+"""Notebook 03 (GAE relabelling): the checkers of GAE over a dataset (Eq. 6) and of the predictor's loss
+(Eq. 7), the crossing-trajectories toy dataset, and the checker of its exercise.
 
 The toy is a deterministic graph whose values can be computed exactly (``tabular_expectile_values``),
 so a student sees at a glance what return-to-go and advantage labels do at a crossing:
@@ -18,10 +19,98 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import torch
+
+from cgm_lite.advantage.expectile import expectile_loss
 from cgm_lite.advantage.gae import gae
+from cgm_lite.advantage.predictor import predictor_loss
 from cgm_lite.advantage.value import tabular_expectile_values
-from cgm_lite.data.dataset import OfflineDataset
-from cgm_lite.exercises.answers import resolve
+from cgm_lite.data.dataset import OfflineDataset, episode_ends
+from cgm_lite.exercises.answers import call, checker, compare, resolve
+
+# ----------------------------------------------------------------------------- GAE over a dataset (Eq. 6)
+
+
+def _scan(delta, factor, ends):
+    """AE_t = delta_t + factor * AE_{t+1}, restarted after each True in ``ends`` (a plain loop)."""
+    out, run = np.zeros(len(delta)), 0.0
+    for t in range(len(delta) - 1, -1, -1):
+        run = delta[t] + (0.0 if ends[t] else factor * run)
+        out[t] = run
+    return out
+
+
+def gae_mistakes(r, v, nv, term, tout, gamma, lam) -> list:
+    """(output, hint) of the likely wrong versions of GAE on these arrays."""
+    ends = episode_ends(term, tout)
+    delta = r + gamma * (~term) * nv - v
+    return [(_scan(r + gamma * nv - v, gamma * lam, ends),
+             "after a terminal there is no V(s'): delta_t = r_t + gamma * (1 - terminal_t) * V(s'_t) - V(s_t)"),
+            (_scan(r + gamma * ~(term | tout) * nv - v, gamma * lam, ends),
+             "a timeout is not a fall: the episode was cut, so V(s') still counts there (only terminals drop it)"),
+            (_scan(delta, gamma * lam, np.zeros(len(r), bool)),
+             "restart the sum at every episode end (terminal, timeout, or the dataset's last transition): "
+             "an advantage must not add the next episode's TD errors"),
+            (_scan(delta, lam, ends), "the recursion factor is gamma * lam, not lam alone"),
+            (_scan(delta, gamma, ends), "the recursion factor is gamma * lam, not gamma alone"),
+            (_scan(delta, gamma * lam, ends) + v, "GAE is an advantage: subtract V(s_t) (it is in delta_t)")]
+
+
+def _gae_cases():
+    """(description, rewards, values, next_values, terminals, timeouts): the edge cases GAE must get right."""
+    rng = np.random.default_rng(3)
+    cases = []
+    for name, ends in [("one episode that ends by a fall (terminal)", {5: "t"}),
+                       ("one episode cut by a timeout", {5: "o"}),
+                       ("four episodes: a fall, a timeout, a fall, and one cut by the dataset's end",
+                        {3: "t", 8: "o", 11: "t"})]:
+        n = max(ends) + 1 if name.startswith("one") else 16
+        term = np.array([ends.get(i) == "t" for i in range(n)])
+        tout = np.array([ends.get(i) == "o" for i in range(n)])
+        v, nv = rng.normal(size=n), rng.normal(size=n)
+        inside = ~episode_ends(term, tout)
+        nv[inside] = v[1:][inside[:-1]]  # within an episode s'_t is s_{t+1}: V(s'_t) = V(s_{t+1})
+        cases.append((name, rng.normal(size=n), v, nv, term, tout))
+    return cases
+
+
+@checker
+def check_gae(fn) -> None:
+    """Exercise 03.1: ``fn(rewards, values, next_values, terminals, timeouts, gamma, lam)`` -> AE_t for every
+    transition of a dataset of several episodes (Eq. 6, with the recursion of Eq. 3)."""
+    for name, r, v, nv, term, tout in _gae_cases():
+        for lam in (0.0, 0.7, 1.0):
+            got = call(fn, r.copy(), v.copy(), nv.copy(), term.copy(), tout.copy(), 0.9, lam, what="my_gae")
+            compare(got, gae(r, v, nv, term, tout, 0.9, lam), f"{name}, gamma 0.9, lambda {lam}",
+                    gae_mistakes(r, v, nv, term, tout, 0.9, lam))
+    print("Correct: AE_t = delta_t + gamma * lam * AE_{t+1}, restarted at every episode end, with V(s') "
+          "after a timeout and none after a fall.")
+
+
+# ----------------------------------------------------------------------------- the predictor's loss (Eq. 7)
+
+
+@checker
+def check_predictor_loss(fn) -> None:
+    """Exercise 03.2: ``fn(predictions, labels, sigma2)`` -> the batch mean of L_sigma2(AE - c(s)) (Eq. 7)."""
+    g = torch.Generator().manual_seed(0)
+    for n, sigma2 in [(64, 0.98), (7, 0.5), (16, 0.7)]:
+        c = torch.randn(n, generator=g, requires_grad=True)
+        labels = torch.randn(n, generator=g) * 2
+        got = call(fn, c, labels, sigma2, what="predictor_loss")
+        if not isinstance(got, torch.Tensor) or not got.requires_grad:
+            raise AssertionError("return a torch tensor that carries the gradient to the predictions (it is "
+                                 "what fit_predictor differentiates)")
+        cd = c.detach()
+        compare(got, predictor_loss(cd, labels, sigma2), f"{n} predictions, sigma2 {sigma2}",
+                [(expectile_loss(cd - labels, sigma2).mean(),
+                  "the residual is label minus prediction, AE_t - c(s_t): reversed, sigma2 weighs the wrong side "
+                  "and c is pushed down instead of up"),
+                 (expectile_loss(labels - cd, sigma2).sum(), "Eq. 7 is an expectation: the batch mean, not the sum"),
+                 (((labels - cd) ** 2).mean(), "that is the mean squared error (sigma2 = 0.5, times 2): weigh the "
+                                               "two sides with |sigma2 - 1(u < 0)|")])
+    print("Correct: c(s) minimises the mean of L_sigma2(AE - c(s)); with sigma2 = 0.98 it asks for nearly the "
+          "best advantage the data shows at s.")
 
 # ----------------------------------------------------------------------------- the toy
 
@@ -111,6 +200,7 @@ def _crosses(sigma: float, gamma: float) -> bool:
         return False
 
 
+@checker
 def check_stitching_lambda(answer: float, sigma: float = 0.99, gamma: float = 0.99) -> None:
     """Accepts lambda* to the 3 decimals the notebook rounds to; names the likely mistakes: a bisection
     that never moved (an end of [0, 1]), values of sigma = 0.5 (the behaviour's value) instead of 0.99,

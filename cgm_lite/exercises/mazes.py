@@ -14,7 +14,7 @@ import numpy as np
 
 from cgm_lite.advantage.gae import returns_to_go
 from cgm_lite.data.mazes import cells_of
-from cgm_lite.exercises.answers import call
+from cgm_lite.exercises.answers import call, checker
 
 
 def rtg_share_reference(dataset, maze, cell) -> float:
@@ -26,6 +26,7 @@ def rtg_share_reference(dataset, maze, cell) -> float:
     return float((rtg[inside] > 0).mean())
 
 
+@checker
 def check_rtg_share(answer, dataset, maze, cell) -> None:
     """``answer(dataset, maze, cell)``: your share for ``cell`` (a number in [0, 1])."""
     got = call(answer, dataset, maze, cell, what="rtg_share")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from cgm_lite.data.dataset import OfflineDataset
-from cgm_lite.exercises.answers import resolve
+from cgm_lite.exercises.answers import checker, resolve
 
 
 def timeout_share(ds: OfflineDataset) -> float:
@@ -18,6 +18,7 @@ def timeout_share(ds: OfflineDataset) -> float:
     return float(ds.timeouts[ends].sum() / ends.sum())
 
 
+@checker
 def check_timeout_share(ds: OfflineDataset, answer) -> None:
     """``answer``: the share, or a function of the dataset that returns it."""
     answer = float(resolve(answer, ds))

@@ -8,7 +8,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from cgm_lite.exercises.answers import resolve
+from cgm_lite.exercises.answers import checker, resolve
 
 EPISODES = 20
 
@@ -30,6 +30,7 @@ def random_survival(episodes: int = EPISODES, env_id: str = "Hopper-v5") -> floa
     return float(np.mean(lengths))
 
 
+@checker
 def check_random_survival(answer) -> None:
     """``answer``: the mean episode length, or a function that returns it."""
     answer = resolve(answer)

@@ -49,7 +49,8 @@ from pathlib import Path
 from cgm_lite.agents.registry import ALGOS
 from cgm_lite.config import ABLATIONS, PRESETS, RunConfig, preset
 from cgm_lite.data.regenerated import NAMES, ROOT, parse_name
-from cgm_lite.utils import Stopwatch, atomic_write_bytes, atomic_write_json, check_arg, cpu_description, has_bf16_units
+from cgm_lite.utils import (Stopwatch, atomic_write_bytes, atomic_write_json, check_arg, cpu_description, error_line,
+                            has_bf16_units)
 
 RESULTS_ROOT = ROOT / "data" / "results"
 CACHE_ROOT = ROOT / "cache" / "grid"
@@ -261,7 +262,7 @@ def _usable_step(folder: Path, spec: GridSpec, trial: Trial) -> int:
         check_same_settings(state.get("extra") or {}, {"run_config": trial_config(spec, trial).to_dict()}, ckpt)
         return int(state["step"])
     except Exception as e:  # noqa: BLE001 - a bad copy must not stop the grid: it is named and skipped
-        print(f"[grid] {ckpt} not used: {str(e).strip().splitlines()[-1][:300]}", flush=True)
+        print(f"[grid] {ckpt} not used: {error_line(e, last=True)}", flush=True)
         return -1
 
 
@@ -532,7 +533,7 @@ def run_grid(spec: GridSpec, results_root: str | Path = RESULTS_ROOT, cache_root
                         _drop_parked(Path(parked_root) / spec.name / t.id)
                 except Exception as e:  # noqa: BLE001 - a failed trial is reported, the others go on
                     failed.append(t.id)
-                    print(f"[grid] {t.id} FAILED: {str(e).strip().splitlines()[-1][:300]}", flush=True)
+                    print(f"[grid] {t.id} FAILED: {error_line(e, last=True)}", flush=True)
             done = len(all_trials) - len(queue) - len(pending) - len(failed)
             print(_status(done, list(running), len(queue), durations, slots), flush=True)
     except KeyboardInterrupt:

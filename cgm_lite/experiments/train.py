@@ -6,7 +6,8 @@ resume, learning curves.
     sampler = WindowSampler(dataset, cond=ae.advantages, context=20)
     result = train(model, sampler, cfg.train, seed=0, out_dir="runs/cgm")
 
-Every ``checkpoint_every`` updates (and on Ctrl-C, and at the end) ``out_dir/checkpoint.pt`` is written
+Every ``checkpoint_every`` updates (and on Ctrl-C or a kill, once the update under way is whole, and at the
+end) ``out_dir/checkpoint.pt`` is written
 atomically with everything a resume needs: model and optimiser weights, the warm-up schedule, the
 sampler's numpy RNG and torch's RNG (dropout). Calling ``train`` again on the same ``out_dir`` continues
 from there, and ends with exactly the weights of an uninterrupted run with the same seed.
@@ -18,6 +19,8 @@ from __future__ import annotations
 import copy
 import io
 import math
+import signal
+import threading
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -25,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import torch
 from cgm_lite.config import SCHEDULES, RunConfig, TrainConfig
-from cgm_lite.utils import atomic_write_bytes, check_arg, choose_bf16, progress_bar
+from cgm_lite.utils import atomic_write_bytes, check_arg, choose_bf16, error_line, progress_bar
 
 CHECKPOINT_FORMAT = "cgm_lite-checkpoint-3"  # 3: every algorithm of the registry, learning curves
 
@@ -126,7 +129,7 @@ def load_checkpoint(path: str | Path) -> dict:
         state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # truncated zip, not a torch file, unsafe pickle...
         raise ValueError(f"{path} is not a readable cgm_lite checkpoint ({type(e).__name__}: "
-                         f"{str(e).splitlines()[0][:200]})") from e
+                         f"{error_line(e, limit=200)})") from e
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise ValueError(f"{path} is not a cgm_lite checkpoint (format "
                          f"{state.get('format') if isinstance(state, dict) else type(state).__name__!r}, "
@@ -200,6 +203,48 @@ def check_same_settings(saved: dict, given: dict, ckpt) -> None:
     if diffs:
         raise ValueError(f"{ckpt} was trained with other settings (" + "; ".join(diffs) + "): resume it with "
                          "the same ones or choose another out_dir (nothing is overwritten)")
+
+
+class HeldSignals:
+    """While active, SIGINT and SIGTERM do not interrupt: they are noted, and :meth:`check` raises
+    KeyboardInterrupt at the next safe point (the end of an update). An update interrupted half-way would
+    leave the weights of step t with the random-number state of step t+1, and a resume would then drift
+    from an uninterrupted run; held, the checkpoint written on the interrupt is that of a whole update. A
+    second signal while one is pending interrupts at once. Outside the main thread (where Python cannot
+    set handlers) it holds nothing."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.pending: int | None = None
+        self.active = threading.current_thread() is threading.main_thread()
+        self.previous: dict = {}
+
+    def _note(self, signum, frame):
+        if self.pending is not None:
+            raise KeyboardInterrupt(f"signal {signum}")
+        self.pending = signum
+
+    def __enter__(self):
+        if self.active:
+            self.previous = {sig: signal.signal(sig, self._note) for sig in self.SIGNALS}
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self.previous.items():
+            signal.signal(sig, handler)
+        self.previous = {}
+        return False
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt if a signal arrived while held."""
+        if self.pending is not None:
+            signum, self.pending = self.pending, None
+            raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _terminate_as_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 @dataclass
@@ -284,14 +329,20 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
         model.train()
         bar.set_postfix(score=result.get("normalized_mean"))
 
+    held = HeldSignals()
+    on_term = signal.getsignal(signal.SIGTERM) if held.active else None
+    if held.active:  # a kill (SIGTERM) saves and stops like Ctrl-C
+        signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     try:
         due = evaluate is not None and eval_every and step and step % eval_every == 0
         if due and (not curve or curve[-1]["step"] != step):
             point()  # an interruption during this point's evaluation saved the step without it
         while step < cfg.steps and (stop_after is None or done_here < stop_after):
-            loss = update_step(model, sampler.sample(cfg.batch_size), opt, sched, run_cfg)
-            step, done_here = step + 1, done_here + 1
-            losses.append(float(loss.detach()))
+            with held:  # a signal during the update takes effect once the update is whole
+                loss = update_step(model, sampler.sample(cfg.batch_size), opt, sched, run_cfg)
+                step, done_here = step + 1, done_here + 1
+                losses.append(float(loss.detach()))
+            held.check()
             bar.update(1)
             if step % cfg.log_every == 0:
                 bar.set_postfix(loss=f"{np.mean(losses[-cfg.log_every:]):.4f}")
@@ -300,11 +351,15 @@ def train(model: torch.nn.Module, sampler, cfg: TrainConfig, seed: int = 0, out_
             if step % cfg.checkpoint_every == 0:
                 save()
     except KeyboardInterrupt:
-        save()
+        with held:  # the checkpoint is written whole, whatever arrives meanwhile
+            save()
         bar.close()
         print(f"interrupted at step {step}; checkpoint saved to {ckpt} (run again to resume)"
               if ckpt else f"interrupted at step {step} (no out_dir: nothing saved)")
         raise
+    finally:
+        if held.active:
+            signal.signal(signal.SIGTERM, on_term)
     bar.close()
     save()
     model.eval()
