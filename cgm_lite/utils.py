@@ -86,6 +86,30 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
         raise
 
 
+def check_writable(path: str | Path, what: str, folder: bool) -> Path:
+    """Refuse, before any work, an output that cannot be written: ``path`` is to be a folder (``folder``)
+    or a file, and it or the folder it would go in must be writable. Creates nothing: it probes with a
+    temporary file in the nearest existing folder and removes it. Returns ``path``."""
+    path = Path(path)
+    if path.exists() and path.is_dir() != folder:
+        kind = "a folder" if path.is_dir() else "a file"
+        raise ValueError(f"{what} {path} is {kind}; give {'a folder' if folder else 'a file name'} "
+                         f"(nothing was written)")
+    base = path if (folder and path.exists()) else path.parent
+    while not base.exists() and base != base.parent:
+        base = base.parent
+    if not base.is_dir():
+        raise ValueError(f"{what} {path} cannot be made: {base} is a file (nothing was written)")
+    try:
+        fd, probe = tempfile.mkstemp(dir=base, prefix=".write-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        raise ValueError(f"{what} {path} cannot be written ({e.strerror or e}: {base}); choose another "
+                         "place (nothing was written)") from None
+    return path
+
+
 def atomic_write_json(path: str | Path, obj) -> None:
     """Atomically write ``obj`` as indented JSON (keys in insertion order, trailing newline)."""
     atomic_write_bytes(path, (json.dumps(obj, indent=2) + "\n").encode())

@@ -312,3 +312,16 @@ def test_the_training_stage_is_estimated_from_updates_timed_here(tmp_path):
     assert stages["training"] == pytest.approx(100 * 0.5)
     table = dict((name, est) for name, _, est in A.pipeline_stages(args, cfg))
     assert table["training"] == pytest.approx(100 * A.SECONDS_PER_UPDATE["windows"])
+
+
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(tmp_path):
+    a_file = tmp_path / "x.txt"
+    a_file.write_text("keep")
+    for argv, message in [(["train", "--dataset", "hopper-medium-replay", "--size", "2000", "--algo", "cgm",
+                            "--steps", "5", "--out", str(a_file)], "--out .*x.txt is a file; give a folder"),
+                          (["evaluate", "--checkpoint", str(tmp_path / "none.pt"), "--json", str(tmp_path)],
+                           "--json .* is a folder; give a file name")]:
+        p = subprocess.run([sys.executable, "-m", "cgm_lite", *argv], capture_output=True, text=True, timeout=300)
+        assert p.returncode == 2 and re.search(message, p.stderr), p.stderr
+        assert "fit V" not in p.stderr  # refused before the value fit
+    assert a_file.read_text() == "keep"

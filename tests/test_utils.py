@@ -274,3 +274,33 @@ def test_error_line_says_what_an_exception_was_even_without_a_message():
     assert utils.error_line(ValueError("first\n\nsecond\n"), last=True) == "second"
     assert utils.error_line(EOFError()) == "EOFError" and utils.error_line(RuntimeError("  \n ")) == "RuntimeError"
     assert utils.error_line(ValueError("x" * 500), limit=10) == "x" * 10
+
+
+def test_check_writable_refuses_a_file_for_a_folder_a_folder_for_a_file_and_a_read_only_place(tmp_path):
+    import os
+    f = tmp_path / "a.txt"
+    f.write_text("keep")
+    with pytest.raises(ValueError, match="is a file; give a folder"):
+        utils.check_writable(f, "--out", folder=True)
+    with pytest.raises(ValueError, match="is a folder; give a file name"):
+        utils.check_writable(tmp_path, "--json", folder=False)
+    with pytest.raises(ValueError, match="cannot be made: .*a.txt is a file"):
+        utils.check_writable(f / "sub" / "run", "--out", folder=True)
+    assert utils.check_writable(tmp_path / "new" / "run", "--out", folder=True) == tmp_path / "new" / "run"
+    assert not (tmp_path / "new").exists() and f.read_text() == "keep"  # nothing made, nothing lost
+    assert list(tmp_path.glob("**/.write-probe-*")) == []
+
+
+def test_check_writable_refuses_a_read_only_folder(tmp_path):
+    import os
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o500)
+    try:
+        if os.access(ro, os.W_OK):  # root writes anywhere: the refusal cannot be seen here
+            pytest.skip("running as root: a read-only folder is writable")
+        with pytest.raises(ValueError, match="cannot be written"):
+            utils.check_writable(ro / "run", "--out", folder=True)
+    finally:
+        os.chmod(ro, 0o700)
+    assert list(tmp_path.glob("**/.write-probe-*")) == []

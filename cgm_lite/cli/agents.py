@@ -23,7 +23,7 @@ from cgm_lite.data.regenerated import cache_path, recipe
 from cgm_lite.experiments.pipeline import EVAL_EPISODES, EVAL_SEED, load_agent, train_agent
 from cgm_lite.experiments.rollout import evaluate
 from cgm_lite.experiments.train import peek_precision, seconds_per_update
-from cgm_lite.utils import StagedProgress, atomic_write_bytes, atomic_write_json
+from cgm_lite.utils import StagedProgress, atomic_write_bytes, atomic_write_json, check_writable
 
 ALIASES = {"--steps": "train.steps", "--lam": "gae.lam", "--bf16": "train.bf16"}
 PIPELINE_EVAL_EVERY = 2500  # the pipeline's learning curve: an evaluation every 2,500 updates
@@ -114,7 +114,7 @@ def precision_line(args, cfg) -> str:
 
 def _train(args, ds=None, announce: bool = True):
     cfg = run_config(args)
-    out = run_folder(args)
+    out = check_writable(run_folder(args), "--out", folder=True)  # before the V and c(s) fits, not after
     if announce:
         print(f"[train] {args.algo} on {args.dataset}; {precision_line(args, cfg)}", flush=True)
     if args.quick:
@@ -131,6 +131,8 @@ def _train(args, ds=None, announce: bool = True):
 
 
 def _evaluate(args, quiet: bool = False):
+    if args.json:
+        check_writable(args.json, "--json", folder=False)  # before the episodes, not after
     agent = load_agent(args.checkpoint)
     res = evaluate(agent, episodes=args.episodes, seed=args.seed, batched=not args.sequential)
     out = res.summary() | {"checkpoint": str(args.checkpoint), "seed": args.seed, "algo": agent.algo,
@@ -195,6 +197,7 @@ def _pipeline(args):
     checkpoint)."""
     t0 = time.time()
     cfg = run_config(args)  # a bad setting fails before any work
+    check_writable(run_folder(args), "--out", folder=True)
     print(f"[pipeline] {args.algo} on {args.dataset}; {precision_line(args, cfg)}", flush=True)
     per_update = training_seconds_per_update(args, cfg)
     plan = pipeline_stages(args, cfg, per_update)

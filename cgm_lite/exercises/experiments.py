@@ -34,8 +34,16 @@ def _mistakes(spec: GridSpec, results_root, env: str, column: str) -> dict[str, 
 
 
 @checker
-def check_env_average(answer, spec: GridSpec, column: str, results_root: str | Path = RESULTS_ROOT) -> None:
-    """``answer(folder, env, column)``: your per-env average (or None) for every env of ``spec``."""
+def check_env_average(answer, spec: GridSpec, column: str, results_root: str | Path = RESULTS_ROOT,
+                      also: tuple = ()) -> None:
+    """``answer(folder, env, column)``: your per-env average (or None) for every env of ``spec``; then the
+    same for each (spec, column) of ``also`` (one verdict for all: the first wrong answer is named)."""
+    _check_env_average(answer, spec, column, results_root)
+    for other, other_column in also:
+        _check_env_average(answer, other, other_column, results_root)
+
+
+def _check_env_average(answer, spec: GridSpec, column: str, results_root: str | Path) -> None:
     folder = Path(results_root) / spec.name
     expected = env_averages(spec, column, results_root)
     for env, e in expected.items():
