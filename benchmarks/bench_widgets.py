@@ -2,7 +2,7 @@
 
 What a move costs in the kernel: the explorer recomputes its view (GAE over the dataset, the expectile,
 Eq. 7 per bin), updates the artists of its one figure and renders it to the PNG of the Image widget
-(``cgm_lite.view.widgets._Explorer.redraw``). The "before" column is the path before issue #14: a new
+(``cgm_lite.view.widgets._Explorer.redraw``). The "before" column is the plain path: a new
 matplotlib figure per move (``draw``: subplots, plot, tight_layout) rendered to PNG, as
 ``interactive_output`` displayed it. The browser's own work (showing a ~60 KB PNG) is not in either.
 Target: <= 150 ms median per move. Writes benchmarks/results/widgets.json.

@@ -59,7 +59,7 @@ def on_back(pitch_means) -> int:
 def recount(store: dict) -> int:
     """Count "on_back" again with :func:`on_back` in every entry of a posture store (runs, datasets and their
     parts) from the per-episode mean pitches it keeps; returns how many counts changed. For a store written
-    before the fold (session 25 and earlier, when 2 pi counted as on its back)."""
+    before the fold (when 2 pi counted as on its back)."""
     entries = store["runs"] + [e for d in store["data"].values() for e in [d, *d.get("parts", {}).values()]]
     changed = 0
     for e in entries:

@@ -100,7 +100,7 @@ def test_no_cell_shows_an_answer_before_its_exercise(path):
                 assert not re.search(pattern, src(c)), f"{gid}: the answer ({pattern}) stands before the exercise"
 
 
-def test_the_leak_test_finds_an_answer_given_before_its_exercise():
+def test_the_leak_test_finds_an_answer_given_before_its_exercise(tmp_path):
     """The check above can fail: a notebook whose earlier cell computes the solution's line, or writes its
     formula, is caught."""
     sol = {"cell_type": "code", "metadata": {"nbgrader": {"solution": True, "grade_id": "ex02-3-polyak-steps"}},
@@ -108,14 +108,10 @@ def test_the_leak_test_finds_an_answer_given_before_its_exercise():
                       "    ### END SOLUTION\n"]}
     for earlier in ({"cell_type": "code", "metadata": {}, "source": ["answer = value.polyak_update(t, o, 5e-3)\n"]},
                     {"cell_type": "markdown", "metadata": {}, "source": ["the target is at $1-(1-\\tau)^k$\n"]}):
-        fake = Path(ROOT / "build" / "leak-probe.ipynb")
-        try:
-            fake.parent.mkdir(exist_ok=True)
-            fake.write_text(json.dumps({"cells": [earlier, sol]}))
-            with pytest.raises(AssertionError, match="before the exercise"):
-                test_no_cell_shows_an_answer_before_its_exercise(fake)
-        finally:
-            fake.unlink(missing_ok=True)
+        fake = tmp_path / "leak-probe.ipynb"
+        fake.write_text(json.dumps({"cells": [earlier, sol]}))
+        with pytest.raises(AssertionError, match="before the exercise"):
+            test_no_cell_shows_an_answer_before_its_exercise(fake)
 
 
 def test_nbgrader_autograde_gives_the_instructor_full_points_and_the_student_none(tmp_path):

@@ -15,7 +15,7 @@ is driven through the maze by a planner and a PD controller, towards one random 
 The test start and goal are the two free cells farthest apart by shortest path: no stored episode has
 to go from one to the other, so an agent that does must stitch pieces of paths to random goals (the
 point of these datasets). Observations hold the point's state only, as D4RL's maze2d. Normalised scores
-and success rates at test time belong to the evaluation (issue #16); this module makes the data.
+and success rates at test time belong to the evaluation; this module makes the data.
 """
 from __future__ import annotations
 

@@ -109,7 +109,7 @@ def made_on_other_data(out_dir, dataset) -> str | None:
     other arrays on another kind of processor), or None: no run there, or one on these arrays.
 
     The checkpoint's and the advantage stage's ``dataset_arrays`` (:func:`dataset_arrays_hash`) where they
-    record it; a checkpoint from before that (session 13 and earlier) is checked on its observation
+    record it; an older checkpoint that does not record them is checked on its observation
     statistics, which the same arrays reproduce exactly."""
     out_dir = Path(out_dir)
     here, fingerprint, reasons = dataset_arrays_hash(dataset), dataset_fingerprint(dataset), []

@@ -135,10 +135,10 @@ def paired_scores(a: GridSpec, b: GridSpec, results_root: str | Path = RESULTS_R
     against ``table3``, whose config overrides differ in the precision only): one row per trial, in
     ``a``'s grid order, {"id", "dataset", "column", "seed", "a", "b", "settings", "same_data"}: "a" / "b"
     the last-point normalised score in each grid; "settings" the config fields in which the two trials
-    differ (["train.bf16"]; empty where the grids' recipes agree for that algorithm, e.g. BC and IQL,
-    which train in fp32 in both); "same_data": True where both recorded the same recipe fingerprint and the
+    differ (["train.bf16"] for table3_bf16 against table3: the bf16 grid forces it for every algorithm, and
+    BC's and IQL's losses stay fp32 whatever it says); "same_data": True where both recorded the same recipe fingerprint and the
     same ``dataset_arrays``, False where the recipe or the arrays differ, None where the recipe is the same
-    but one of them recorded no array hash (results from before session 14: one recipe can give other arrays
+    but one of them recorded no array hash (older results: one recipe can give other arrays
     on another kind of processor, so "the same data" is then not known).
     Grids that differ in anything but their name, overrides and size (updates, evaluation, preset,
     dataset size) are refused: their scores are not a pair."""
@@ -246,8 +246,7 @@ def env_markdown(spec: GridSpec, results_root: str | Path = RESULTS_ROOT) -> str
 
 def data_kinds(results: dict[str, dict]) -> dict[tuple[str, str], set[str]]:
     """{(dataset, column): the kinds of data its finished seeds trained on}: the ``dataset_arrays`` hash where
-    a result records it, else the CPU it ran on (results before session 14; "CPU not recorded" before
-    session 6). One recipe gives other arrays on another kind of processor, so two kinds in a cell mean
+    a result records it, else the CPU it ran on (older results; "CPU not recorded" for the oldest). One recipe gives other arrays on another kind of processor, so two kinds in a cell mean
     its mean +- std mixes slightly different datasets."""
     kinds: dict[tuple[str, str], set[str]] = {}
     for r in results.values():
